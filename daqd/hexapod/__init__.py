@@ -1,0 +1,1 @@
+"""The 18-DoF hexapod: robot description, controller, pybullet world, evaluator pool."""

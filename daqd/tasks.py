@@ -1,0 +1,101 @@
+"""Skill descriptors and fitness, as pure vectorised functions of states.
+
+Every function takes states ``(..., T+1, 48)`` and works over any leading batch
+dimensions, so real and imagined trajectories share every line of this code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from daqd.trajectory import POS, ROTVEC
+
+
+def wrap(angle):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+# omni: [-1.5, 1.5] m maps to [0, 1]; not clipped, as in the authors' code
+OMNI_HALF_RANGE = 1.5
+
+
+def omni_descriptor(states) -> np.ndarray:
+    xy = np.asarray(states)[..., -1, POS][..., :2]
+    return (xy + OMNI_HALF_RANGE) / (2 * OMNI_HALF_RANGE)
+
+
+def desired_yaw(x, y):
+    """Heading at the end of the circular arc from the origin, tangent to the
+    x-axis, through (x, y): the authors' construction reduces to 2*atan2(y, x)."""
+    return wrap(2 * np.arctan2(y, x))
+
+
+def omni_fitness(states) -> np.ndarray:
+    final = np.asarray(states)[..., -1, :]
+    x, y = final[..., POS.start], final[..., POS.start + 1]
+    # "yaw" is the rotation vector's z component, as in the authors' code
+    # (close to yaw while roll and pitch stay small).
+    yaw = final[..., ROTVEC.start + 2]
+    return -np.abs(wrap(yaw - desired_yaw(x, y)))
+
+
+FORWARD_THRESHOLD = 0.005 * np.pi
+FORWARD_SUBSAMPLE = 5
+
+
+def forward_descriptor(states) -> np.ndarray:
+    """Fractions of time roll, pitch and yaw (rotation-vector components) are
+    above +0.005*pi and below -0.005*pi, every 5th control step (60 samples)."""
+    rot = np.asarray(states)[..., :-1:FORWARD_SUBSAMPLE, ROTVEC]  # (..., 60, 3)
+    above = (rot - FORWARD_THRESHOLD > 0).mean(axis=-2)
+    below = (-rot - FORWARD_THRESHOLD > 0).mean(axis=-2)
+    return np.stack([above, below], axis=-1).reshape(*rot.shape[:-2], 6)
+
+
+def forward_fitness(states) -> np.ndarray:
+    """Final forward (x) displacement in metres."""
+    return np.asarray(states)[..., -1, POS.start]
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    descriptor: Callable[[np.ndarray], np.ndarray]
+    fitness: Callable[[np.ndarray], np.ndarray]
+    descriptor_dim: int
+    #: QD-score = sum(1 + f / qd_offset); None where fitness is unbounded below
+    qd_offset: float | None
+    #: archive defaults of the authors for this task
+    archive_l: float
+
+    def evaluate(self, states) -> tuple[np.ndarray, np.ndarray]:
+        return self.descriptor(states), self.fitness(states)
+
+    def qd_score(self, fitness) -> float:
+        f = np.asarray(fitness, float)
+        if self.qd_offset is None:
+            return float(f.sum())
+        return float(np.sum(1.0 + f / self.qd_offset))
+
+
+TASKS = {
+    "omni": Task("omni", omni_descriptor, omni_fitness, 2, np.pi, 0.015),
+    "forward": Task("forward", forward_descriptor, forward_fitness, 6, None, 0.2),
+}
+
+
+def get_task(name: str) -> Task:
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}") from None
+
+
+def final_outcome(states) -> np.ndarray:
+    """Final (x, y, yaw) of each trajectory: what navigation uses of a skill."""
+    final = np.asarray(states)[..., -1, :]
+    return np.stack([final[..., POS.start], final[..., POS.start + 1], final[..., ROTVEC.start + 2]], -1)

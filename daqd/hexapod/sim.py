@@ -1,0 +1,401 @@
+"""One pybullet world holding the hexapod: settle once, snapshot, run episodes.
+
+The authors simulated with DART (1 kHz) and RobotDART "servo" actuators; here
+the same servo law runs on pybullet's velocity motors: at 100 Hz every joint
+is commanded the velocity (q* - q) / (pi * 0.01 s), clipped to the velocity
+limit, with the motor force limited to the URDF effort (40). The command is
+held over the physics substeps of a control step, as RobotDART holds it.
+
+States follow DESIGN.md: ``[rotvec(3), base_xyz(3) relative to the start,
+q(18), ang_vel(3), lin_vel(3), qdot(18)]`` with world-frame velocities.
+Joints of removed legs read 0.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from daqd.config import require
+from daqd.hexapod import controller, robot
+from daqd.trajectory import STATE_DIM, T
+
+# The servo's proportional gain divides by pi (the authors' "1/(pi*dt)").
+SERVO_GAIN_DT = math.pi
+
+OBSTACLE_HEIGHT = 0.2
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    #: physics step (s); chosen by :func:`step_study` (notes/hexapod.md)
+    physics_step: float = 0.0025
+    #: control period (s): the authors' 100 Hz
+    control_dt: float = 0.01
+    #: time standing with all targets 0 after the drop, before the snapshot
+    settle_s: float = 1.0
+    #: base height (m) the robot is dropped from, as RobotDART's free_from_world
+    drop_height: float = 0.15
+    episode_steps: int = T
+    #: lateral friction of the floor and of every robot link (Bullet multiplies
+    #: the two, so the contact coefficient is friction**2 = 1 by default; the
+    #: authors left DART's default of 1 as well)
+    friction: float = 1.0
+    #: sequential-impulse iterations per physics step (pybullet default 50)
+    solver_iterations: int = 50
+    gravity: float = 9.81
+
+    def __post_init__(self):
+        require(0 < self.physics_step <= 0.005, f"physics_step must be in (0, 0.005] s, got {self.physics_step}")
+        require(self.control_dt > 0, f"control_dt must be positive, got {self.control_dt}")
+        ratio = self.control_dt / self.physics_step
+        require(
+            abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
+            f"control_dt ({self.control_dt}) must be a whole multiple of physics_step ({self.physics_step})",
+        )
+        require(self.settle_s >= 0, f"settle_s must be >= 0, got {self.settle_s}")
+        require(self.drop_height > 0, f"drop_height must be positive, got {self.drop_height}")
+        require(1 <= self.episode_steps <= T, f"episode_steps must be in 1..{T}, got {self.episode_steps}")
+        require(self.friction > 0, f"friction must be positive, got {self.friction}")
+        require(self.solver_iterations >= 1, f"solver_iterations must be >= 1, got {self.solver_iterations}")
+        require(self.gravity >= 0, f"gravity must be >= 0, got {self.gravity}")
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_dt / self.physics_step)
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A "reality-gap" world: physics scaled away from the nominal model, and
+    noisy pose measurements (what a motion-capture system would report)."""
+
+    friction_scale: float = 1.0
+    motor_strength_scale: float = 1.0
+    velocity_limit_scale: float = 1.0
+    mass_scale: float = 1.0
+    pose_noise_xy: float = 0.0
+    pose_noise_yaw: float = 0.0
+
+    def __post_init__(self):
+        for name in ("friction_scale", "motor_strength_scale", "velocity_limit_scale", "mass_scale"):
+            require(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("pose_noise_xy", "pose_noise_yaw"):
+            require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+
+
+#: Moderate gap standing in for the real robot: slipperier floor, weaker and
+#: slower servos (worn batteries), a heavier body (cables, markers), and
+#: motion-capture noise of 2 cm / 0.03 rad.
+REALITY_GAP = Perturbation(
+    friction_scale=0.7,
+    motor_strength_scale=0.8,
+    velocity_limit_scale=0.9,
+    mass_scale=1.1,
+    pose_noise_xy=0.02,
+    pose_noise_yaw=0.03,
+)
+
+
+class SkillResult(NamedTuple):
+    states: np.ndarray
+    actions: np.ndarray
+    collided: bool
+
+
+def heading(quat) -> float:
+    """Yaw of the body's x axis projected on the floor (world frame)."""
+    x, y, z, w = quat
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class HexapodSim:
+    """One pybullet world: the hexapod settled on a plane, optional obstacles.
+
+    ``episode`` always starts from the settled snapshot (reset-based QD
+    evaluation); ``place``/``run_skill`` move the robot without resets
+    (navigation). ``step_seconds`` accumulates the wall time spent inside
+    ``stepSimulation`` (the benchmark's ceiling).
+    """
+
+    def __init__(
+        self,
+        config: SimConfig = SimConfig(),
+        removed_legs=(),
+        perturbation: Perturbation | None = None,
+        obstacles=(),
+        seed: int = 0,
+    ):
+        self.config = config
+        self.perturbation = perturbation or Perturbation()
+        self.removed_legs = tuple(sorted(set(int(i) for i in removed_legs)))
+        self.step_seconds = 0.0
+        self._rng = np.random.default_rng(seed)
+        self._client = p.connect(p.DIRECT)
+        try:
+            self._build(obstacles)
+            self._settle()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- construction -------------------------------------------------------
+
+    def _call(self, fn, *args, **kwargs):
+        return fn(*args, physicsClientId=self._client, **kwargs)
+
+    def _build(self, obstacles):
+        cfg, pert = self.config, self.perturbation
+        self._call(p.setGravity, 0, 0, -cfg.gravity)
+        self._call(
+            p.setPhysicsEngineParameter,
+            fixedTimeStep=cfg.physics_step,
+            numSubSteps=0,
+            numSolverIterations=cfg.solver_iterations,
+            # sorted broadphase pairs: the contact order, hence the solver's
+            # result, must not depend on the world's history
+            deterministicOverlappingPairs=1,
+        )
+        plane = self._call(p.createCollisionShape, p.GEOM_PLANE)
+        self._plane = self._call(p.createMultiBody, 0, plane)
+        # Bullet multiplies the two bodies' coefficients: scaling the floor alone
+        # scales every robot-floor contact.
+        self._call(p.changeDynamics, self._plane, -1, lateralFriction=cfg.friction * pert.friction_scale)
+        self._obstacles = tuple(self._add_obstacle(*o) for o in obstacles)
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = robot.write_urdf(Path(tmp) / "hexapod.urdf", self.removed_legs)
+            self._robot = self._call(
+                p.loadURDF,
+                path,
+                [0, 0, cfg.drop_height],
+                flags=p.URDF_USE_INERTIA_FROM_FILE,  # self-collision stays off
+            )
+        self._map_joints()
+        for link in range(-1, self._call(p.getNumJoints, self._robot)):
+            self._set_link_dynamics(link)
+
+        self._force = np.full(len(self._joint_ids), robot.JOINT_EFFORT * pert.motor_strength_scale)
+        self._vmax = robot.JOINT_VELOCITY * pert.velocity_limit_scale
+        self._gain = 1.0 / (SERVO_GAIN_DT * cfg.control_dt)
+
+    def _add_obstacle(self, x, y, radius):
+        shape = self._call(p.createCollisionShape, p.GEOM_CYLINDER, radius=float(radius), height=OBSTACLE_HEIGHT)
+        return self._call(p.createMultiBody, 0, shape, basePosition=[float(x), float(y), OBSTACLE_HEIGHT / 2])
+
+    def _set_link_dynamics(self, link: int):
+        cfg, pert = self.config, self.perturbation
+        info = self._call(p.getDynamicsInfo, self._robot, link)
+        mass, inertia = info[0], info[2]
+        # DART has no link damping; pybullet defaults to 0.04.
+        self._call(
+            p.changeDynamics,
+            self._robot,
+            link,
+            mass=mass * pert.mass_scale,
+            localInertiaDiagonal=[i * pert.mass_scale for i in inertia],
+            lateralFriction=cfg.friction,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            jointDamping=0.0,
+        )
+
+    def _map_joints(self):
+        by_name = {}
+        for j in range(self._call(p.getNumJoints, self._robot)):
+            info = self._call(p.getJointInfo, self._robot, j)
+            by_name[info[1].decode()] = j
+        ids, slots = [], []
+        for leg in range(robot.N_LEGS):
+            for k, name in enumerate(robot.joint_names(leg)):
+                if name in by_name:
+                    ids.append(by_name[name])
+                    slots.append(robot.JOINTS_PER_LEG * leg + k)
+        self._joint_ids = ids
+        self._slots = np.array(slots, dtype=int)
+
+    def _settle(self):
+        steps = round(self.config.settle_s / self.config.control_dt)
+        zero = np.zeros(len(self._joint_ids))
+        for _ in range(steps):
+            self._command(zero, self._read_joints()[0])
+            self._step()
+        self._snapshot = self._call(p.saveState)
+        pos, quat = self._call(p.getBasePositionAndOrientation, self._robot)
+        self._settled_pos = np.array(pos)
+        self._settled_quat = np.array(quat)
+        self._start_state = self._record(1, self._settled_pos)[0]
+
+    # -- one control step ---------------------------------------------------
+
+    def _read_joints(self):
+        js = self._call(p.getJointStates, self._robot, self._joint_ids)
+        return [s[0] for s in js], [s[1] for s in js]
+
+    def _command(self, target, q):
+        vel = np.clip((target - np.asarray(q)) * self._gain, -self._vmax, self._vmax)
+        self._call(
+            p.setJointMotorControlArray,
+            self._robot,
+            self._joint_ids,
+            p.VELOCITY_CONTROL,
+            targetVelocities=vel,
+            forces=self._force,
+        )
+
+    def _step(self, on_substep=None):
+        t0 = time.perf_counter()
+        for _ in range(self.config.substeps):
+            self._call(p.stepSimulation)
+            if on_substep is not None:
+                on_substep()
+        self.step_seconds += time.perf_counter() - t0
+
+    # -- rollouts -----------------------------------------------------------
+
+    def _record(self, n_states, origin, targets=None, on_substep=None):
+        """Run ``len(targets)`` control steps, recording ``n_states`` states
+        (positions relative to ``origin``), commanding ``targets[k]`` after state k."""
+        n = len(self._joint_ids)
+        quat, pos = np.empty((n_states, 4)), np.empty((n_states, 3))
+        vel = np.empty((n_states, 6))
+        q, qd = np.empty((n_states, n)), np.empty((n_states, n))
+        robot_id, client = self._robot, self._client
+        for k in range(n_states):
+            pk, quat[k] = p.getBasePositionAndOrientation(robot_id, physicsClientId=client)
+            pos[k] = pk
+            lin, ang = p.getBaseVelocity(robot_id, physicsClientId=client)
+            vel[k, :3], vel[k, 3:] = ang, lin
+            q[k], qd[k] = self._read_joints()
+            if targets is not None and k < len(targets):
+                self._command(targets[k], q[k])
+                self._step(on_substep)
+        states = np.zeros((n_states, STATE_DIM))
+        states[:, 0:3] = Rotation.from_quat(quat).as_rotvec()
+        states[:, 3:6] = pos - origin
+        states[:, 24:30] = vel
+        states[:, 6 + self._slots] = q
+        states[:, 30 + self._slots] = qd
+        return states
+
+    def _rollout(self, params, origin, on_substep=None):
+        full = controller.targets(params)[: self.config.episode_steps]
+        states = self._record(len(full) + 1, origin, full[:, self._slots], on_substep)
+        return states, full.copy()
+
+    def episode(self, params) -> tuple[np.ndarray, np.ndarray]:
+        """States ``(episode_steps+1, 48)`` and commanded targets ``(episode_steps, 18)``
+        of one episode from the settled snapshot."""
+        params = controller.validate_params(params, batch=False)[0]
+        self._call(p.restoreState, self._snapshot)
+        return self._rollout(params, self._settled_pos)
+
+    def start_state(self) -> np.ndarray:
+        """State 0 of every episode: the settled robot."""
+        return self._start_state.copy()
+
+    # -- navigation: reset-free ---------------------------------------------
+
+    def place(self, x: float, y: float, yaw: float):
+        """Put the settled robot at world pose (x, y, yaw), joints as settled."""
+        self._call(p.restoreState, self._snapshot)
+        turn = Rotation.from_euler("z", yaw - heading(self._settled_quat))
+        quat = (turn * Rotation.from_quat(self._settled_quat)).as_quat()
+        self._call(p.resetBasePositionAndOrientation, self._robot, [x, y, self._settled_pos[2]], quat)
+        lin, ang = self._call(p.getBaseVelocity, self._robot)
+        self._call(p.resetBaseVelocity, self._robot, turn.apply(lin), turn.apply(ang))
+
+    def pose(self) -> tuple[float, float, float]:
+        """True world pose (x, y, yaw)."""
+        pos, quat = self._call(p.getBasePositionAndOrientation, self._robot)
+        return float(pos[0]), float(pos[1]), heading(quat)
+
+    def measured_pose(self) -> tuple[float, float, float]:
+        """:meth:`pose` with the perturbation's Gaussian measurement noise."""
+        x, y, yaw = self.pose()
+        pert = self.perturbation
+        dx, dy = self._rng.normal(0.0, pert.pose_noise_xy, 2) if pert.pose_noise_xy else (0.0, 0.0)
+        dyaw = self._rng.normal(0.0, pert.pose_noise_yaw) if pert.pose_noise_yaw else 0.0
+        return x + dx, y + dy, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw))
+
+    def run_skill(self, params, zero_posture_s: float = 1.0) -> SkillResult:
+        """Run a skill from wherever the robot stands, then hold all targets at 0
+        for ``zero_posture_s`` (unrecorded) so the next skill starts from a
+        standing posture. State positions are world-frame offsets from the
+        base position at the start of this skill; rotvec is the absolute world
+        orientation. ``collided``: any robot-obstacle contact during either phase."""
+        params = controller.validate_params(params, batch=False)[0]
+        hit = [False]
+        obstacles = set(self._obstacles)
+
+        def check():
+            if not hit[0] and obstacles:
+                contacts = self._call(p.getContactPoints, bodyA=self._robot)
+                hit[0] = any(c[2] in obstacles for c in contacts)
+
+        origin = np.array(self._call(p.getBasePositionAndOrientation, self._robot)[0])
+        states, actions = self._rollout(params, origin, check)
+        zero = np.zeros(len(self._joint_ids))
+        for _ in range(round(zero_posture_s / self.config.control_dt)):
+            self._command(zero, self._read_joints()[0])
+            self._step(check)
+        return SkillResult(states, actions, hit[0])
+
+    # -- lifetime -----------------------------------------------------------
+
+    def close(self):
+        if self._client is not None and self._client >= 0:
+            try:
+                p.disconnect(physicsClientId=self._client)
+            except p.error:
+                pass
+        self._client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        if getattr(self, "_client", None) is not None:
+            self.close()
+
+
+def step_study(steps=(0.001, 0.002, 0.0025, 0.004, 0.005), n: int = 50, seed: int = 0, config: SimConfig = SimConfig()):
+    """Final (x, y, yaw) of ``n`` uniform random controllers at each physics
+    step, compared with the first (reference) step; one dict per step with
+    median / 90th-percentile absolute deviations and the time per episode."""
+    from dataclasses import replace
+
+    params = np.random.default_rng(seed).uniform(size=(n, controller.N_PARAMS))
+    outcomes, seconds = {}, {}
+    for dt in steps:
+        with HexapodSim(replace(config, physics_step=dt)) as sim:
+            t0 = time.perf_counter()
+            finals = np.array([sim.episode(x)[0][-1] for x in params])
+            seconds[dt] = (time.perf_counter() - t0) / n
+        outcomes[dt] = np.stack([finals[:, 3], finals[:, 4], _yaw_of_rotvec(finals[:, 0:3])], -1)
+    ref = outcomes[steps[0]]
+    rows = []
+    for dt in steps:
+        dev = np.abs(outcomes[dt] - ref)
+        dev[:, 2] = np.abs((outcomes[dt][:, 2] - ref[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+        row = {"physics_step": dt, "s_per_episode": seconds[dt]}
+        for j, name in enumerate(("x", "y", "yaw")):
+            row[f"{name}_median"] = float(np.median(dev[:, j]))
+            row[f"{name}_p90"] = float(np.percentile(dev[:, j], 90))
+        rows.append(row)
+    return rows
+
+
+def _yaw_of_rotvec(rotvec) -> np.ndarray:
+    return np.array([heading(q) for q in Rotation.from_rotvec(rotvec).as_quat()])

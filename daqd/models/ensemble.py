@@ -1,0 +1,199 @@
+"""Probabilistic ensemble dynamics model: (s, a) -> Gaussian over the state change.
+
+All E members live in one tensor per layer, W of shape (E, in, out), so a forward
+pass over every member is one ``baddbmm`` per layer (as in the authors'
+``ParallelizedLayer``). The network sees standardised inputs (s, a) and predicts
+mean and log-std of the standardised Δs; the normaliser statistics are buffers
+refitted by :func:`daqd.models.training.train` on the whole replay buffer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from daqd.config import from_dict, require, to_dict
+from daqd.trajectory import ACTION_DIM, STATE_DIM
+
+IN_DIM = STATE_DIM + ACTION_DIM
+# the authors' fit_input_stats: near-constant columns are left unscaled
+MIN_STD = 1e-12
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    members: int = 4
+    hidden: tuple[int, ...] = (500, 500)
+    logstd_min: float = -1.0
+    logstd_max: float = 1.0
+    #: L2 coefficient per layer (each hidden layer, then the output layer)
+    weight_decay: tuple[float, ...] = (2.5e-5, 5e-5, 7.5e-5)
+
+    def __post_init__(self):
+        require(self.members >= 1, f"ensemble.members must be >= 1, got {self.members}")
+        require(len(self.hidden) >= 1, "ensemble.hidden needs at least one layer")
+        require(all(h >= 1 for h in self.hidden), f"ensemble.hidden sizes must be >= 1, got {self.hidden}")
+        require(
+            self.logstd_min < self.logstd_max,
+            f"ensemble.logstd_min ({self.logstd_min}) must be below logstd_max ({self.logstd_max})",
+        )
+        require(
+            len(self.weight_decay) == len(self.hidden) + 1,
+            f"ensemble.weight_decay needs one value per layer ({len(self.hidden) + 1}), got {len(self.weight_decay)}",
+        )
+        require(all(w >= 0 for w in self.weight_decay), "ensemble.weight_decay values must be >= 0")
+
+
+def _to_plain(value):
+    """numpy scalars/arrays (as read back from HDF5) -> python values for from_dict."""
+    return np.asarray(value).tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+
+
+def config_state(cfg) -> dict:
+    """A config dataclass as a dict of numpy scalars/arrays."""
+    return {k: np.asarray(v) for k, v in to_dict(cfg).items()}
+
+
+def config_from_state(cls, state: dict):
+    return from_dict(cls, {k: _to_plain(v) for k, v in state.items()})
+
+
+def _init_weight(members: int, n_in: int, n_out: int, generator: torch.Generator) -> torch.Tensor:
+    # the authors' truncated-normal-like init: fmod(N(0,1), 2) / (2 sqrt(in))
+    w = torch.randn(members, n_in, n_out, generator=generator)
+    return torch.fmod(w, 2.0) / (2.0 * np.sqrt(n_in))
+
+
+class ProbabilisticEnsemble(torch.nn.Module):
+    def __init__(self, config: EnsembleConfig = EnsembleConfig(), seed: int = 0):
+        super().__init__()
+        self.config = config
+        generator = torch.Generator().manual_seed(int(seed))
+        sizes = (IN_DIM, *config.hidden, 2 * STATE_DIM)
+        E = config.members
+        self.weights = torch.nn.ParameterList(
+            [torch.nn.Parameter(_init_weight(E, i, o, generator)) for i, o in zip(sizes[:-1], sizes[1:])]
+        )
+        # (E, 1, out) so baddbmm broadcasts the bias over the batch
+        self.biases = torch.nn.ParameterList([torch.nn.Parameter(torch.zeros(E, 1, o)) for o in sizes[1:]])
+        self.register_buffer("input_mean", torch.zeros(IN_DIM))
+        self.register_buffer("input_std", torch.ones(IN_DIM))
+        self.register_buffer("target_mean", torch.zeros(STATE_DIM))
+        self.register_buffer("target_std", torch.ones(STATE_DIM))
+
+    @property
+    def members(self) -> int:
+        return self.config.members
+
+    def layers(self) -> list[tuple[torch.nn.Parameter, torch.nn.Parameter]]:
+        return list(zip(self.weights, self.biases))
+
+    # --- normaliser -----------------------------------------------------
+
+    def fit_normaliser(self, inputs: np.ndarray, targets: np.ndarray) -> None:
+        """Standardisation statistics over all data (float64 sums, stored float32)."""
+
+        def stats(x):
+            mean = x.mean(axis=0, dtype=np.float64)
+            std = x.std(axis=0, dtype=np.float64)
+            std[std < MIN_STD] = 1.0
+            return torch.from_numpy(mean.astype(np.float32)), torch.from_numpy(std.astype(np.float32))
+
+        mean, std = stats(inputs)
+        self.input_mean.copy_(mean)
+        self.input_std.copy_(std)
+        mean, std = stats(targets)
+        self.target_mean.copy_(mean)
+        self.target_std.copy_(std)
+
+    def normalise_inputs(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.input_mean) / self.input_std
+
+    def normalise_targets(self, delta: torch.Tensor) -> torch.Tensor:
+        return (delta - self.target_mean) / self.target_std
+
+    # --- forward --------------------------------------------------------
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Standardised inputs (E, B, 66) -> mean, log-std (E, B, 48) of standardised Δs."""
+        h = x
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(self.layers()):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = F.relu(h)
+        mean, logstd = h[..., :STATE_DIM], h[..., STATE_DIM:]
+        hi, lo = self.config.logstd_max, self.config.logstd_min
+        logstd = hi - F.softplus(hi - logstd)
+        logstd = lo + F.softplus(logstd - lo)
+        return mean, logstd
+
+    def _inputs(self, s, a) -> torch.Tensor:
+        s = torch.as_tensor(s, dtype=torch.float32)
+        a = torch.as_tensor(a, dtype=torch.float32)
+        E = self.members
+        if s.ndim == 2:
+            s = s.expand(E, *s.shape)
+        if a.ndim == 2:
+            a = a.expand(E, *a.shape)
+        if s.shape[0] != E or a.shape[:2] != s.shape[:2]:
+            raise ValueError(f"states {tuple(s.shape)} and actions {tuple(a.shape)} do not fit {E} members")
+        return torch.cat([s, a], dim=-1)
+
+    def predict_delta(self, s, a) -> torch.Tensor:
+        """Mean Δs (E, B, 48) in physical units; s (B, 48) or (E, B, 48), a (B, 18) or (E, B, 18)."""
+        mean, _ = self(self.normalise_inputs(self._inputs(s, a)))
+        return mean * self.target_std + self.target_mean
+
+    def step(self, s, a) -> torch.Tensor:
+        """Next states (E, B, 48): every member propagates its own mean, no sampling."""
+        s = torch.as_tensor(s, dtype=torch.float32)
+        return s + self.predict_delta(s, a)
+
+    # --- state ----------------------------------------------------------
+
+    def state(self) -> dict:
+        """Everything needed to rebuild the model, as numpy arrays."""
+        return {
+            "config": config_state(self.config),
+            "weights": {f"layer{i}": w.detach().numpy().copy() for i, w in enumerate(self.weights)},
+            "biases": {f"layer{i}": b.detach().numpy().copy() for i, b in enumerate(self.biases)},
+            "normaliser": {
+                name: getattr(self, name).numpy().copy()
+                for name in ("input_mean", "input_std", "target_mean", "target_std")
+            },
+        }
+
+    def load_state(self, state: dict) -> None:
+        config = config_from_state(EnsembleConfig, state["config"])
+        if config != self.config:
+            raise ValueError(f"model state is for {config}, this model is {self.config}")
+        with torch.no_grad():
+            for i, (w, b) in enumerate(self.layers()):
+                w.copy_(torch.from_numpy(np.asarray(state["weights"][f"layer{i}"], dtype=np.float32)))
+                b.copy_(torch.from_numpy(np.asarray(state["biases"][f"layer{i}"], dtype=np.float32)))
+            for name, value in state["normaliser"].items():
+                getattr(self, name).copy_(torch.from_numpy(np.asarray(value, dtype=np.float32)))
+
+    @classmethod
+    def from_state(cls, state: dict) -> "ProbabilisticEnsemble":
+        model = cls(config_from_state(EnsembleConfig, state["config"]))
+        model.load_state(state)
+        return model
+
+    def architecture(self) -> dict:
+        sizes = [IN_DIM, *self.config.hidden, 2 * STATE_DIM]
+        return {
+            "type": "probabilistic_ensemble",
+            "members": self.members,
+            "layer_sizes": sizes,
+            "activation": "relu",
+            "inputs": "standardised (s 48, a 18)",
+            "outputs": "mean and log-std of standardised delta s (48 + 48)",
+            "logstd_bounds": [self.config.logstd_min, self.config.logstd_max],
+            "weight_decay": list(self.config.weight_decay),
+            "parameters": int(sum(p.numel() for p in self.parameters())),
+        }

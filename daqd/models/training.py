@@ -1,0 +1,140 @@
+"""Fitting the ensemble on the replay buffer, as the authors' MBRLTrainer.train_from_buffer.
+
+Every call refits the normaliser on the whole buffer, splits off a holdout set,
+and runs bootstrapped minibatch epochs until the holdout loss stops improving.
+The model and its optimiser persist between calls (warm start), as in the
+authors' code, which never re-initialises the model.
+
+Weight decay is torch Adam's ``weight_decay`` (an L2 term added to the gradient
+before the moment estimates, not AdamW's decoupled decay) on every parameter of a
+layer, weight and bias, as lifelong_rl's per-layer param groups do.
+
+Randomness comes only from the numpy Generator passed in (holdout permutation,
+bootstrap indices), so a call is a pure function of (model, optimiser state,
+buffer, rng state) for a fixed number of torch threads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from daqd.config import require
+from daqd.models.ensemble import ProbabilisticEnsemble
+from daqd.models.replay import ReplayBuffer
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    lr: float = 1e-3
+    batch_size: int = 512  # per member
+    holdout_fraction: float = 0.1
+    holdout_max: int = 8092  # the authors' constant (not 8192)
+    patience: int = 5  # epochs without a `min_improvement` relative gain
+    min_improvement: float = 0.01
+    max_steps: int = 100_000  # gradient steps per training call
+    train_every_iterations: int = 40
+    train_every_evals: int = 500
+
+    def __post_init__(self):
+        require(self.lr > 0, f"training.lr must be > 0, got {self.lr}")
+        require(self.batch_size >= 1, f"training.batch_size must be >= 1, got {self.batch_size}")
+        require(0 < self.holdout_fraction < 1, f"training.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
+        require(self.holdout_max >= 1, f"training.holdout_max must be >= 1, got {self.holdout_max}")
+        require(self.patience >= 1, f"training.patience must be >= 1, got {self.patience}")
+        require(self.min_improvement >= 0, f"training.min_improvement must be >= 0, got {self.min_improvement}")
+        require(self.max_steps >= 1, f"training.max_steps must be >= 1, got {self.max_steps}")
+        require(self.train_every_iterations >= 1, "training.train_every_iterations must be >= 1")
+        require(self.train_every_evals >= 0, "training.train_every_evals must be >= 0")
+
+
+def make_optimizer(model: ProbabilisticEnsemble, config: TrainingConfig) -> torch.optim.Adam:
+    groups = [
+        {"params": [w, b], "weight_decay": decay}
+        for (w, b), decay in zip(model.layers(), model.config.weight_decay)
+    ]
+    # foreach=False: one code path whatever torch picks by default, so resumed
+    # runs reproduce uninterrupted ones bit for bit
+    return torch.optim.Adam(groups, lr=config.lr, foreach=False)
+
+
+def gaussian_nll(mean: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per-member NLL without constants: mean over the batch of Σ_d[(μ−y)² e^{−2 logσ} + 2 logσ]."""
+    return ((mean - target).square() * torch.exp(-2.0 * logstd) + 2.0 * logstd).sum(-1).mean(-1)
+
+
+def train_step(model: ProbabilisticEnsemble, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor) -> float:
+    """One Adam step on standardised inputs x (E, B, 66) and targets y (E, B, 48)."""
+    loss = gaussian_nll(*model(x), y).mean()
+    optimizer.zero_grad(set_to_none=False)
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
+def holdout_split(n: int, config: TrainingConfig) -> int:
+    """Number of training transitions: max(int((1-f) N), N - holdout_max), as the authors."""
+    return max(int((1.0 - config.holdout_fraction) * n), n - config.holdout_max)
+
+
+def train(
+    model: ProbabilisticEnsemble,
+    optimizer: torch.optim.Optimizer,
+    buffer: ReplayBuffer,
+    config: TrainingConfig,
+    rng: np.random.Generator,
+) -> dict:
+    s, a, s1 = buffer.arrays()
+    n = len(s)
+    if n < 2:
+        raise ValueError(f"training needs at least 2 transitions, the buffer has {n}")
+    inputs = np.concatenate([s, a], axis=1)
+    deltas = s1 - s
+    del a, s1
+    model.fit_normaliser(inputs, deltas)
+    with torch.no_grad():
+        x = model.normalise_inputs(torch.from_numpy(inputs))
+        y = model.normalise_targets(torch.from_numpy(deltas))
+    del inputs, deltas
+
+    perm = torch.from_numpy(rng.permutation(n))
+    n_train = holdout_split(n, config)
+    train_rows, test_rows = perm[:n_train], perm[n_train:]
+    E = model.members
+    x_test = x[test_rows].expand(E, -1, -1)
+    y_test = y[test_rows].expand(E, -1, -1)
+    steps_per_epoch = math.ceil(n_train / config.batch_size)
+
+    history: list[float] = []
+    best = math.inf
+    stale = epochs = steps = 0
+    model.train()
+    while stale < config.patience and steps < config.max_steps:
+        for _ in range(min(steps_per_epoch, config.max_steps - steps)):
+            # every member gets its own bootstrap indices (with replacement)
+            rows = train_rows[torch.from_numpy(rng.integers(n_train, size=(E, config.batch_size)))]
+            train_step(model, optimizer, x[rows], y[rows])
+            steps += 1
+        with torch.no_grad():
+            member_losses = gaussian_nll(*model(x_test), y_test)
+        loss = member_losses.mean().item()
+        history.append(loss)
+        if epochs == 0 or (best - loss) / abs(best) > config.min_improvement:
+            best, stale = loss, 0
+        else:
+            stale += 1
+        epochs += 1
+    model.eval()
+    return {
+        "epochs": epochs,
+        "steps": steps,
+        "holdout_loss_history": history,
+        "holdout_loss": history[-1],
+        "holdout_member_losses": member_losses.numpy().copy(),
+        "n_transitions": n,
+        "n_train": n_train,
+        "n_holdout": n - n_train,
+    }

@@ -157,8 +157,8 @@ def discover(
         while not run.finished:
             before = run.n_evals
             row = run.step()
-            if surrogate is not None and run.n_evals in run.snapshot_at and run.n_evals != before:
-                model_snapshots[run.n_evals] = surrogate
+            if model_out is not None and run.n_evals in run.snapshot_at and run.n_evals != before:
+                model_snapshots[run.n_evals] = surrogate.model_state()
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
@@ -168,7 +168,7 @@ def discover(
 
     write_run(out, run, config)
     if model_out is not None:
-        write_model(model_out, surrogate, config, seed)
+        write_model(model_out, surrogate, config, seed, model_snapshots)
     if ckpt.exists():
         ckpt.unlink()
     return out
@@ -208,10 +208,13 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
     return h5.write_file(out, "daqd.run", arrays, attrs=attrs, config=config, seed=run.seed)
 
 
-def write_model(path, surrogate, config: dict, seed: int) -> Path:
-    """The dynamics-model file: weights, normaliser, architecture, training history."""
+def write_model(path, surrogate, config: dict, seed: int, snapshots: dict | None = None) -> Path:
+    """The dynamics-model file: weights, normaliser, architecture, training
+    history, and the model as it stood at each snapshot count."""
     summary = surrogate.summary()
     arrays = {"model": surrogate.model_state()}
+    if snapshots:
+        arrays["snapshots"] = {f"eval_{k}": v for k, v in sorted(snapshots.items())}
     attrs = {
         "architecture": summary.get("architecture", {}),
         "transitions_seen": int(summary.get("transitions_seen", 0)),

@@ -56,9 +56,7 @@ def make_optimizer(model: ProbabilisticEnsemble, config: TrainingConfig) -> torc
         {"params": [w, b], "weight_decay": decay}
         for (w, b), decay in zip(model.layers(), model.config.weight_decay)
     ]
-    # foreach=False: one code path whatever torch picks by default, so resumed
-    # runs reproduce uninterrupted ones bit for bit
-    return torch.optim.Adam(groups, lr=config.lr, foreach=False)
+    return torch.optim.Adam(groups, lr=config.lr)
 
 
 def gaussian_nll(mean: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -69,7 +67,7 @@ def gaussian_nll(mean: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor)
 def train_step(model: ProbabilisticEnsemble, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor) -> float:
     """One Adam step on standardised inputs x (E, B, 66) and targets y (E, B, 48)."""
     loss = gaussian_nll(*model(x), y).mean()
-    optimizer.zero_grad(set_to_none=False)
+    optimizer.zero_grad()
     loss.backward()
     optimizer.step()
     return loss.item()

@@ -1,0 +1,41 @@
+# Dynamics-Aware Quality-Diversity (Lim et al., ICRA 2022): the experiments as one DAG.
+#
+#   snakemake -c2 results/table1.csv      # Table I (continual acquisition)
+#   snakemake -c2                         # every table and figure
+#   snakemake -c2 --configfile workflow/presets/smoke.yaml     # everything in minutes
+#   snakemake --configfile workflow/presets/paper.yaml --workflow-profile workflow/profiles/slurm
+#   snakemake --report results/report.html
+#
+# Rules live in workflow/rules/*.smk; every stage calls the `daqd` CLI (pip install -e .).
+
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/discovery.smk"
+include: "workflow/rules/transfer.smk"
+include: "workflow/rules/navigation.smk"
+include: "workflow/rules/aggregate.smk"
+
+
+rule all:
+    default_target: True
+    localrule: True
+    input:
+        "results/table1.csv",
+        "results/sample_efficiency.csv",
+        "results/navigation.csv",
+        "results/figures/sample_efficiency.png",
+        "results/figures/repertoire_omni.png",
+        "results/figures/navigation.png",

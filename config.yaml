@@ -1,0 +1,77 @@
+# daqd workflow: default ("quick") configuration.
+#
+# The defaults scale the paper's *budgets* down, never the algorithm: every hyperparameter
+# left out here takes the paper's value from the typed configs in the daqd package
+# (workflow/presets/paper.yaml holds the paper's budgets). Override with
+#   snakemake -c2 --configfile my.yaml      # merged key by key over this file
+# (not with --config for nested keys: Snakemake parses those as strings).
+# Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
+
+# Replications. Every experiment runs once per seed; tables report medians over seeds.
+seeds: [0, 1, 2]
+
+# Simulator processes of a discovery/transfer job = its `threads:` (capped by -c).
+workers: 2
+
+# SimConfig of daqd.hexapod.sim, shared by every stage that runs the simulator.
+sim: {}
+
+# Per-task unstructured archive (l, eps, k), as in the authors' run scripts.
+tasks:
+  omni:
+    archive: {l: 0.015, eps: 0.1, k: 15}
+  forward:
+    archive: {l: 0.2, eps: 0.1, k: 15}
+
+# The discovery loop shared by random / qd / mqd / daqd and by QD in imagination.
+discovery:
+  init_batch: 100             # random genotypes per initial batch ...
+  init_threshold: 15          # ... while the archive holds <= this many
+  batch_size: 200             # offspring per (imagined) generation
+  iso_sigma: 0.01
+  line_sigma: 0.2
+  min_imagined_additions: 100 # DA-QD: imagined additions before the real evaluations
+  aggregate: member0          # imagined descriptor/fitness: member0 (authors) or mean
+
+# DA-QD dynamics model: probabilistic ensemble and its training schedule.
+ensemble:
+  members: 4
+  hidden: [500, 500]
+training:
+  lr: 0.001
+  batch_size: 512
+  max_steps: 100000
+  train_every_iterations: 40
+  train_every_evals: 500
+
+# M-QD direct model (genotype -> descriptor, fitness).
+direct:
+  hidden: 64
+  lr: 0.001
+
+# Fig. 3 (paper V-B): omni task, real evaluations per algorithm.
+sample_efficiency:
+  algorithms: [random, qd, mqd, daqd]
+  budget:
+    random: 20000
+    qd: 20000          # also the QD@upper repertoire of the navigation experiment
+    mqd: 5000
+    daqd: 3000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+  repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
+
+# Table I (paper V-C): the DA-QD omni model reused on the forward task.
+continual:
+  imagined: 20000      # imagined rollouts of QD in imagination
+  few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
+  qd_equivalent: imagined   # budget of QD (Equivalent): `imagined` = the imagined repertoire size, or an integer
+  qd_upper: 20000      # budget of QD (Upp. Baseline)
+
+# Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
+navigation:
+  repertoires: [daqd, qd, qd_upper]   # DA-QD@B, QD@B (snapshot of the long qd run), QD@upper
+  qd_snapshot: null    # B for QD@B in real evaluations; null = sample_efficiency.budget.daqd
+  damages: [none, 1]   # `none` or the index (0-5) of a removed leg; leg 1 = middle right
+  worlds: [sim, reality-gap]
+  trial:               # NavigationConfig of daqd.navigation (sim: the shared `sim` above)
+    max_actions: 30
+    mcts: {trees: 1, iterations: 1000}

@@ -1,0 +1,184 @@
+"""Artefacts -> tables. Every number here is read from a run, transfer or
+navigation-trial file, and the file it came from is listed beside it."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from daqd import h5
+
+TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
+TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
+#: the paper's Table I (medians of 10 replications); None where it prints "-"
+PAPER_TABLE1 = {
+    "DA-QD": (2705, 0.471, 0.191, 838),
+    "QD (Equivalent)": (3000, 0.353, 0.068, 662),
+    "QD (Upp. Baseline)": (100000, 0.497, 0.177, 3225),
+    "DA-QD (20-shot)": (20, 0.33, 0.11, None),
+    "DA-QD (0-shot)": (1, 0.16, None, None),
+}
+
+
+def _run_row(path) -> dict:
+    run = h5.read_run(path)
+    return {"evaluations": run.n_evals, "best_return": float(run.fitness.max()),
+            "mean_return": float(run.fitness.mean()), "repertoire_size": len(run.fitness)}
+
+
+def _seed_of(path) -> int:
+    return h5.read_file(path).seed
+
+
+def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
+    """One row per (line of Table I, seed), with the source file."""
+    from daqd.transfer import table_rows
+
+    records = []
+    for path in transfers:
+        seed = _seed_of(path)
+        for algorithm, values in table_rows(path).items():
+            records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
+    for algorithm, paths in (("QD (Equivalent)", qd_equivalent), ("QD (Upp. Baseline)", qd_upper)):
+        for path in paths:
+            records.append({"algorithm": algorithm, "seed": _seed_of(path), **_run_row(path), "source": str(path)})
+    df = pd.DataFrame.from_records(records, columns=["algorithm", "seed", *TABLE1_VALUES, "source"])
+    return df.astype({c: float for c in TABLE1_VALUES})
+
+
+def table1(long: pd.DataFrame) -> pd.DataFrame:
+    """Medians over seeds in the paper's row order, then n_seeds and quartiles.
+
+    Cells the paper leaves as "-" (no mean for 0-shot, no repertoire size for
+    the shot rows) stay empty.
+    """
+    rows = []
+    for algorithm in TABLE1_ROWS:
+        group = long[long.algorithm == algorithm]
+        row = {"algorithm": algorithm}
+        quart = {}
+        for col in TABLE1_VALUES:
+            values = group[col].dropna().to_numpy()
+            empty = PAPER_TABLE1[algorithm][TABLE1_VALUES.index(col)] is None or len(values) == 0
+            row[col] = np.nan if empty else float(np.median(values))
+            quart[f"{col}_q25"] = np.nan if empty else float(np.percentile(values, 25))
+            quart[f"{col}_q75"] = np.nan if empty else float(np.percentile(values, 75))
+        row["n_seeds"] = int(group.seed.nunique())
+        rows.append({**row, **quart})
+    return pd.DataFrame(rows)
+
+
+def _cell(v, col: str) -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "-"
+    if col in ("evaluations", "repertoire_size"):
+        return f"{v:,.0f}"
+    return f"{v:.3f}"
+
+
+def table1_markdown(table: pd.DataFrame) -> str:
+    head = ["Algorithm"]
+    for c in TABLE1_VALUES:
+        head += [f"{c}", "paper"]
+    lines = ["| " + " | ".join(head) + " | seeds |", "|" + "---|" * (len(head) + 1)]
+    for _, r in table.iterrows():
+        cells = [r.algorithm]
+        for i, c in enumerate(TABLE1_VALUES):
+            cells += [_cell(r[c], c), _cell(PAPER_TABLE1[r.algorithm][i], c)]
+        lines.append("| " + " | ".join(cells) + f" | {r.n_seeds} |")
+    note = ("\nOurs: medians over seeds (quartiles in table1.csv). Paper: medians of 10 replications "
+            "(Lim et al. 2022, Table I). Sources: table1_long.csv.\n")
+    return "\n".join(lines) + "\n" + note
+
+
+def write_table1(transfers, qd_equivalent, qd_upper, out) -> pd.DataFrame:
+    out = Path(out)
+    long = table1_long(transfers, qd_equivalent, qd_upper)
+    table = table1(long)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out, index=False)
+    long.to_csv(out.with_name(out.stem + "_long.csv"), index=False)
+    out.with_suffix(".md").write_text(table1_markdown(table))
+    return table
+
+
+# --- sample efficiency ------------------------------------------------------------
+
+EFFICIENCY_METRICS = ("size", "qd_score", "coverage", "max_fitness")
+_ALGO_FROM_PATH = re.compile(r"/(random|qd|mqd|daqd)/seed(\d+)/")
+
+
+def sample_efficiency_long(runs) -> pd.DataFrame:
+    """Every iteration of every run: algorithm, seed, n_evals and the metrics."""
+    frames = []
+    for path in runs:
+        run = h5.read_run(path)
+        m = run.metrics
+        frames.append(pd.DataFrame({
+            "algorithm": run.algo, "seed": run.seed, "n_evals": m["n_evals"].astype(int),
+            **{k: m[k] for k in EFFICIENCY_METRICS}, "source": str(path),
+        }))
+    return pd.concat(frames, ignore_index=True)
+
+
+def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
+    """Median and quartiles over seeds on a common grid of evaluation counts.
+
+    Each run is read as a step function: at n evaluations it holds the archive
+    of its last iteration with at most n evaluations.
+    """
+    out = []
+    for algo, group in long.groupby("algorithm", sort=True):
+        top = group.groupby("seed").n_evals.max().min()  # the grid stops where every seed still runs
+        grid = np.unique(np.linspace(0, top, points + 1).astype(int)[1:])
+        per_seed = []
+        for _, run in group.groupby("seed"):
+            run = run.sort_values("n_evals")
+            idx = np.searchsorted(run.n_evals.to_numpy(), grid, side="right") - 1
+            vals = {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], np.nan) for k in EFFICIENCY_METRICS}
+            per_seed.append(vals)
+        row = {"algorithm": algo, "n_evals": grid, "n_seeds": len(per_seed)}
+        for k in EFFICIENCY_METRICS:
+            stack = np.stack([v[k] for v in per_seed])
+            row[f"{k}_median"] = np.nanmedian(stack, axis=0)
+            row[f"{k}_q25"] = np.nanpercentile(stack, 25, axis=0)
+            row[f"{k}_q75"] = np.nanpercentile(stack, 75, axis=0)
+        out.append(pd.DataFrame(row))
+    return pd.concat(out, ignore_index=True)
+
+
+def write_sample_efficiency(runs, out) -> pd.DataFrame:
+    out = Path(out)
+    long = sample_efficiency_long(runs)
+    table = sample_efficiency(long)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out, index=False)
+    final = long.sort_values("n_evals").groupby(["algorithm", "seed"]).tail(1)
+    final.to_csv(out.with_name(out.stem + "_final.csv"), index=False)
+    return table
+
+
+# --- navigation -------------------------------------------------------------------
+
+NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "actions", "collisions",
+                      "final_distance", "planning_s_per_action", "source"]
+
+
+def navigation(trials) -> pd.DataFrame:
+    records = []
+    for path in trials:
+        content = h5.read_file(path, "daqd.navigation_trial")
+        s = h5.attr_json(content.attrs, "summary")
+        records.append({**{k: s.get(k) for k in NAVIGATION_COLUMNS[:-1]}, "source": str(path)})
+    return pd.DataFrame.from_records(records, columns=NAVIGATION_COLUMNS)
+
+
+def write_navigation(trials, out) -> pd.DataFrame:
+    out = Path(out)
+    df = navigation(trials)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out, index=False)
+    return df

@@ -1,0 +1,333 @@
+"""The ``daqd`` command: one subcommand per pipeline stage, plus inspect and bench.
+
+Every stage takes its whole hyperparameter subtree as JSON (``--config-json``)
+or as a YAML/JSON file (``--config``), so Snakemake's ``params:`` reach it
+unchanged; unknown keys are errors that name the key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+
+
+def _stage_config(args) -> dict:
+    data = {}
+    if getattr(args, "config", None):
+        import yaml
+
+        path = Path(args.config)
+        if not path.exists():
+            raise SystemExit(f"daqd: --config {path}: no such file")
+        data = yaml.safe_load(path.read_text()) or {}
+    if getattr(args, "config_json", None):
+        try:
+            data = {**data, **json.loads(args.config_json)}
+        except json.JSONDecodeError as e:
+            raise SystemExit(f"daqd: --config-json is not valid JSON: {e}")
+    if not isinstance(data, dict):
+        raise SystemExit("daqd: the stage config must be a mapping")
+    return data
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(float(text)) if "e" in text.lower() else int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _int_list(text: str) -> list[int]:
+    if not text:
+        return []
+    try:
+        return [_positive_int(t.strip()) for t in text.split(",") if t.strip()]
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated positive integers, got {text!r}")
+
+
+def _add_config_options(p):
+    p.add_argument("--config", metavar="FILE", help="YAML or JSON file with the stage's hyperparameters")
+    p.add_argument(
+        "--config-json", metavar="JSON",
+        help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors",
+    )
+
+
+def _threads(n: int):
+    import torch
+
+    torch.set_num_threads(max(1, n))
+
+
+# --- discover ---------------------------------------------------------------------
+
+
+def cmd_discover(args):
+    from daqd.experiment import DiscoverStage, discover
+    from daqd.config import from_dict
+
+    stage = from_dict(DiscoverStage, _stage_config(args))
+    budget = args.budget
+    if args.budget_from:
+        from daqd.transfer import imagined_archive_size
+
+        budget = imagined_archive_size(args.budget_from)
+        logging.info("budget from %s: %d evaluations", args.budget_from, budget)
+    if budget is None:
+        raise SystemExit("daqd discover: give --budget N or --budget-from TRANSFER.h5")
+    if args.algo in ("daqd", "mqd"):
+        _threads(args.threads)
+    discover(
+        args.task, args.algo, budget, args.seed, args.out, stage=stage, snapshots=args.snapshots,
+        workers=args.workers, model_out=args.model_out, progress=not args.no_progress,
+        checkpoint_every_s=args.checkpoint_every,
+    )
+    print(args.out)
+
+
+def _add_discover(sub):
+    p = sub.add_parser(
+        "discover",
+        help="learn a repertoire with random search, QD, M-QD or DA-QD",
+        description=(
+            "Learn a skill repertoire in the pybullet hexapod. Budgets count real (simulator) "
+            "evaluations. A killed run started again with the same arguments resumes from its "
+            "checkpoint (OUT's stem + .ckpt.h5) and ends with the same file."
+        ),
+    )
+    p.add_argument("--task", choices=["omni", "forward"], default="omni", help="skill space (default omni)")
+    p.add_argument("--algo", choices=["random", "qd", "mqd", "daqd"], required=True,
+                   help="random search, vanilla QD, M-QD (direct surrogate) or DA-QD (dynamics model)")
+    p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
+    p.add_argument("--budget-from", metavar="TRANSFER.h5",
+                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
+    p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
+                   help="also store the archive at these evaluation counts, e.g. 5000,50000")
+    p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model)")
+    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
+                   help="seconds between resume checkpoints (default 60)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_config_options(p)
+    p.set_defaults(func=cmd_discover)
+
+
+# --- transfer ---------------------------------------------------------------------
+
+
+def cmd_transfer(args):
+    from daqd.config import from_dict
+    from daqd.transfer import TransferStage, transfer
+
+    stage = from_dict(TransferStage, _stage_config(args))
+    _threads(args.threads)
+    transfer(args.model, args.imagined, args.seed, args.out, stage=stage, workers=args.workers,
+             progress=not args.no_progress)
+    print(args.out)
+
+
+def _add_transfer(sub):
+    p = sub.add_parser(
+        "transfer", help="learn a forward-gait repertoire in imagination with a DA-QD model (Table I)",
+        description=(
+            "Continual skill acquisition (paper §V-C): QD on the forward task purely in imagination with "
+            "the frozen omni dynamics model, then every imagined skill, and the 20 lowest-disagreement "
+            "skills (20-shot, 0-shot), executed in the simulator."),
+    )
+    p.add_argument("--model", required=True, help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)")
+    p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1, help="simulator processes for the real evaluations")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
+    p.add_argument("--no-progress", action="store_true")
+    _add_config_options(p)
+    p.set_defaults(func=cmd_transfer)
+
+
+# --- navigate ---------------------------------------------------------------------
+
+
+def cmd_navigate(args):
+    from daqd.navigation.rte import navigate
+
+    _threads(1)
+    navigate(args.repertoire, damage=args.damage, world=args.world, seed=args.seed, out=args.out,
+             config=_stage_config(args), progress=not args.no_progress)
+    print(args.out)
+
+
+def _add_navigate(sub):
+    p = sub.add_parser(
+        "navigate", help="reach a goal in a maze with RTE (GP + MCTS) and a repertoire (Fig. 5)",
+        description="One reset-free RTE trial in pybullet: plan with MCTS over the GP-corrected repertoire, "
+                    "execute, observe, update, until the goal, a collision or the action cap.",
+    )
+    p.add_argument("--repertoire", required=True, metavar="RUN.h5[:EVALS]",
+                   help="run file, optionally with the snapshot's evaluation count (e.g. qd/run.h5:50000)")
+    p.add_argument("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
+    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim",
+                   help="the discovery simulator, or one with perturbed physics standing in for the real robot")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
+    p.add_argument("--no-progress", action="store_true")
+    _add_config_options(p)
+    p.set_defaults(func=cmd_navigate)
+
+
+# --- aggregate / plot -------------------------------------------------------------
+
+
+def cmd_aggregate(args):
+    from daqd import aggregate
+
+    if args.table == "table1":
+        table = aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out)
+    elif args.table == "sample-efficiency":
+        table = aggregate.write_sample_efficiency(args.runs, args.out)
+    else:
+        table = aggregate.write_navigation(args.trials, args.out)
+    if args.table == "table1":
+        print(table.to_string(index=False))
+    print(args.out)
+
+
+def _add_aggregate(sub):
+    p = sub.add_parser("aggregate", help="turn artefacts into the paper's tables (CSV)")
+    t = p.add_subparsers(dest="table", required=True, metavar="TABLE")
+    a = t.add_parser("table1", help="Table I from transfer files and forward QD runs (also writes .md and _long.csv)")
+    a.add_argument("--transfer", nargs="+", required=True, metavar="TRANSFER.h5")
+    a.add_argument("--qd-equivalent", nargs="+", required=True, metavar="RUN.h5")
+    a.add_argument("--qd-upper", nargs="+", required=True, metavar="RUN.h5")
+    a.add_argument("--out", required=True)
+    a = t.add_parser("sample-efficiency", help="Fig. 3 curves: median and quartiles over seeds per algorithm")
+    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5")
+    a.add_argument("--out", required=True)
+    a = t.add_parser("navigation", help="one row per navigation trial")
+    a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
+    a.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_aggregate)
+
+
+def cmd_plot(args):
+    from daqd import plots
+
+    if args.figure == "sample-efficiency":
+        plots.sample_efficiency(args.csv, args.out)
+    elif args.figure == "repertoire":
+        plots.repertoire(args.run, args.out)
+    else:
+        plots.navigation(args.csv, args.out)
+    print(args.out)
+
+
+def _add_plot(sub):
+    p = sub.add_parser("plot", help="draw the paper's figures (PNG)")
+    f = p.add_subparsers(dest="figure", required=True, metavar="FIGURE")
+    a = f.add_parser("sample-efficiency", help="Fig. 3B/C from results/sample_efficiency.csv")
+    a.add_argument("--csv", required=True)
+    a.add_argument("--out", required=True)
+    a = f.add_parser("repertoire", help="Fig. 3A: one omni repertoire's final positions and headings")
+    a.add_argument("--run", required=True, metavar="RUN.h5[:EVALS]")
+    a.add_argument("--out", required=True)
+    a = f.add_parser("navigation", help="Fig. 5 box plots from results/navigation.csv")
+    a.add_argument("--csv", required=True)
+    a.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_plot)
+
+
+# --- inspect ----------------------------------------------------------------------
+
+
+def cmd_inspect(args):
+    from daqd.inspect import describe, render
+
+    info = describe(args.file)
+    print(json.dumps(info, indent=2, default=float) if args.json else render(info))
+
+
+def _add_inspect(sub):
+    p = sub.add_parser("inspect", help="describe a daqd HDF5 file",
+                       description="Show what a daqd file holds: format, config, archive, snapshots, metrics, model.")
+    p.add_argument("file")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.set_defaults(func=cmd_inspect)
+
+
+# --- bench ------------------------------------------------------------------------
+
+BENCHES = ("sim", "archive", "imagine", "plan")
+
+
+def cmd_bench(args):
+    import importlib
+
+    module = importlib.import_module(f"daqd.benchmarks.{args.what}")
+    result = module.run()
+    if args.json:
+        print(json.dumps(result, default=float))
+    else:
+        width = max(map(len, result))
+        for k, v in result.items():
+            print(f"{k:<{width}}  {v}")
+
+
+def _add_bench(sub):
+    p = sub.add_parser("bench", help="measure a speed against its ceiling",
+                       description=(
+                           "sim: evaluations/s vs time inside stepSimulation; archive: insertions/s; "
+                           "imagine: imagined evaluations/s vs a bare batched matmul loop; "
+                           "plan: MCTS seconds per real action at the paper's settings."))
+    p.add_argument("what", choices=BENCHES)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from daqd import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="daqd",
+        description="Dynamics-Aware Quality-Diversity (Lim et al., ICRA 2022): the pipeline's stages.",
+    )
+    parser.add_argument("--version", action="version", version=f"daqd {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in _SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+_SUBCOMMANDS = [_add_discover, _add_transfer, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_bench]
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if getattr(args, "threads", "absent") is None:
+        args.threads = getattr(args, "workers", 1)
+    from daqd.config import ConfigError
+    from daqd.h5 import FormatError
+
+    try:
+        args.func(args)
+    except (ConfigError, FormatError, FileNotFoundError, ValueError) as e:
+        print(f"daqd {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,214 @@
+"""A pool of persistent simulator processes: params (B, 36) -> Trajectory.
+
+Each worker owns one :class:`HexapodSim`, settled once at start-up. A batch is
+cut into contiguous chunks, one per worker, and the results are concatenated
+in input order. Every episode starts from an identical settled snapshot in an
+identically built world, so results are bit-identical for any number of
+workers and any split of the batch.
+
+Workers are started with the 'spawn' context (pybullet and torch are not
+fork-safe) and import only numpy/scipy/pybullet code, never torch.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import traceback
+import weakref
+
+import numpy as np
+
+from daqd.hexapod import controller
+from daqd.hexapod.sim import HexapodSim, Perturbation, SimConfig
+from daqd.trajectory import ACTION_DIM, STATE_DIM, Trajectory
+
+# One thread per worker: BLAS thread pools would only compete with the other
+# workers for the same cores (the per-step numpy work is tiny).
+_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+_POLL_S = 0.05
+_STARTUP_TIMEOUT_S = 120.0
+_JOIN_TIMEOUT_S = 5.0
+
+
+def _worker_main(conn, config, removed_legs, perturbation):
+    try:
+        sim = HexapodSim(config, removed_legs, perturbation)
+    except BaseException:
+        conn.send(("error", traceback.format_exc()))
+        return
+    conn.send(("ready", sim.start_state()))
+    with sim:
+        while True:
+            try:
+                msg = conn.recv()
+            except EOFError:  # parent gone
+                return
+            if msg[0] == "close":
+                return
+            try:
+                before = sim.step_seconds
+                states, actions = zip(*(sim.episode(x) for x in msg[1]))
+                conn.send(("ok", np.stack(states), np.stack(actions), sim.step_seconds - before))
+            except BaseException:
+                conn.send(("error", traceback.format_exc()))
+
+
+@contextlib.contextmanager
+def _single_threaded_env():
+    # spawned children copy os.environ at start, before they import numpy
+    saved = {k: os.environ.get(k) for k in _THREAD_ENV}
+    os.environ.update({k: "1" for k in _THREAD_ENV})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _shutdown(procs, conns):
+    for conn in conns:
+        with contextlib.suppress(OSError, ValueError):
+            conn.send(("close",))
+    for proc in procs:
+        proc.join(_JOIN_TIMEOUT_S)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(_JOIN_TIMEOUT_S)
+    for conn in conns:
+        conn.close()
+
+
+class Evaluator:
+    """Evaluate controllers in ``workers`` simulator processes (0: in-process).
+
+    ``step_seconds`` accumulates the time the workers spent inside
+    ``stepSimulation`` (summed over workers), for the benchmark's ceiling.
+    """
+
+    def __init__(
+        self,
+        workers: int = 1,
+        config: SimConfig = SimConfig(),
+        removed_legs=(),
+        perturbation: Perturbation | None = None,
+    ):
+        if int(workers) != workers or workers < 0:
+            raise ValueError(f"workers must be a non-negative integer, got {workers!r}")
+        self.workers = int(workers)
+        self.config = config
+        self.step_seconds = 0.0
+        self._sim = None
+        self._procs, self._conns = [], []
+        self._closed = False
+        # stops the workers at garbage collection or interpreter exit; holds no reference to self
+        self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns)
+        if self.workers == 0:
+            self._sim = HexapodSim(config, removed_legs, perturbation)
+            self._start_state = self._sim.start_state()
+        else:
+            self._start(removed_legs, perturbation)
+
+    def _start(self, removed_legs, perturbation):
+        ctx = mp.get_context("spawn")
+        with _single_threaded_env():
+            for i in range(self.workers):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(
+                    target=_worker_main,
+                    args=(child, self.config, tuple(removed_legs), perturbation),
+                    name=f"daqd-sim-{i}",
+                    daemon=True,
+                )
+                proc.start()
+                child.close()
+                self._procs.append(proc)
+                self._conns.append(parent)
+        try:
+            starts = [self._receive(i, "ready", _STARTUP_TIMEOUT_S)[0] for i in range(self.workers)]
+        except BaseException:
+            self.close()
+            raise
+        self._start_state = starts[0]
+
+    @property
+    def start_state(self) -> np.ndarray:
+        """The settled state every episode starts from ``(48,)``."""
+        return self._start_state.copy()
+
+    def _fail(self, i: int, what: str):
+        proc = self._procs[i]
+        self.close()
+        raise RuntimeError(f"simulator worker {i} ({proc.name}, pid {proc.pid}) {what}")
+
+    def _receive(self, i: int, expected: str, timeout: float | None = None):
+        conn, proc = self._conns[i], self._procs[i]
+        waited = 0.0
+        while not conn.poll(_POLL_S):
+            if not proc.is_alive():
+                self._fail(i, f"died (exit code {proc.exitcode})")
+            waited += _POLL_S
+            if timeout is not None and waited > timeout:
+                self._fail(i, f"did not answer within {timeout:.0f} s")
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            proc.join(_JOIN_TIMEOUT_S)
+            self._fail(i, f"died (exit code {proc.exitcode})")
+        if msg[0] == "error":
+            self._fail(i, f"raised:\n{msg[1]}")
+        if msg[0] != expected:
+            self._fail(i, f"sent an unexpected {msg[0]!r} message")
+        return msg[1:]
+
+    def evaluate(self, params) -> Trajectory:
+        """Trajectories of a batch of controllers, in input order."""
+        params = np.ascontiguousarray(controller.validate_params(params))
+        if self._closed:
+            raise RuntimeError("this Evaluator is closed")
+        if self._sim is not None:
+            before = self._sim.step_seconds
+            episodes = [self._sim.episode(x) for x in params]
+            self.step_seconds += self._sim.step_seconds - before
+            return self._trajectory([np.stack(e) for e in zip(*episodes)] if episodes else [])
+        chunks = np.array_split(params, self.workers)
+        busy = [i for i, c in enumerate(chunks) if len(c)]
+        for i in busy:
+            if not self._procs[i].is_alive():
+                self._fail(i, f"died (exit code {self._procs[i].exitcode})")
+            try:
+                self._conns[i].send(("eval", chunks[i]))
+            except OSError:
+                self._fail(i, "died (its pipe is broken)")
+        parts = [self._receive(i, "ok") for i in busy]
+        self.step_seconds += sum(part[2] for part in parts)
+        return self._trajectory([np.concatenate([part[k] for part in parts]) for k in (0, 1)] if parts else [])
+
+    def _trajectory(self, arrays) -> Trajectory:
+        if not arrays:
+            steps = self.config.episode_steps
+            return Trajectory(np.zeros((0, steps + 1, STATE_DIM)), np.zeros((0, steps, ACTION_DIM)))
+        return Trajectory(*arrays)
+
+    def close(self):
+        """Stop the workers (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._sim is not None:
+            self._sim.close()
+        self._finalizer()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        with contextlib.suppress(Exception):
+            self.close()

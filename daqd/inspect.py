@@ -1,0 +1,101 @@
+"""``daqd inspect``: what a daqd HDF5 file holds, as a dict or as text."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from daqd import h5
+
+
+def _archive_summary(archive: dict, task_name: str) -> dict:
+    from daqd.qd.metrics import repertoire_stats
+    from daqd.tasks import get_task
+
+    stats = repertoire_stats(get_task(task_name), archive["descriptors"], archive["fitness"])
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in stats.items()}
+
+
+def _history(loss) -> dict:
+    loss = np.asarray(loss, float)
+    if loss.size == 0:
+        return {"epochs": 0}
+    return {"epochs": int(loss.size), "first": float(loss[0]), "last": float(loss[-1]), "best": float(loss.min())}
+
+
+def _run(c: h5.H5Contents) -> dict:
+    a, task = c.attrs, c.attrs["task"]
+    metrics = c.data.get("metrics", {})
+    info = {
+        "task": task,
+        "algo": a["algo"],
+        "budget": int(a["budget"]),
+        "n_evals": int(a["n_evals"]),
+        "n_model_evals": int(a["n_model_evals"]),
+        "iterations": int(a["iterations"]),
+        "archive": _archive_summary(c.data["archive"], task),
+        "snapshots": {
+            k: _archive_summary(v, task) for k, v in sorted(c.data.get("snapshots", {}).items(), key=lambda kv: int(kv[0].split("_")[1]))
+        },
+    }
+    if metrics:
+        last = {k: float(v[-1]) for k, v in metrics.items() if len(v)}
+        info["metrics"] = {"rows": int(len(next(iter(metrics.values())))), "columns": sorted(metrics), "last": last}
+        if a["algo"] in ("mqd", "daqd"):
+            info["metrics"]["true_pos_total"] = int(np.sum(metrics["true_pos"]))
+            info["metrics"]["false_pos_total"] = int(np.sum(metrics["false_pos"]))
+    return info
+
+
+def _model(c: h5.H5Contents) -> dict:
+    return {
+        "architecture": h5.attr_json(c.attrs, "architecture", {}),
+        "transitions_seen": int(c.attrs.get("transitions_seen", 0)),
+        "holdout_loss": _history(c.data.get("training_history", {}).get("holdout_loss", [])),
+        "snapshots": sorted(c.data.get("snapshots", {})),
+    }
+
+
+def describe(path) -> dict:
+    c = h5.read_file(path)
+    info = {
+        "file": str(path),
+        "format": c.format,
+        "format_version": c.attrs["format_version"],
+        "daqd_version": c.attrs["daqd_version"],
+        "seed": c.seed,
+        "config": c.config,
+    }
+    if c.format == "daqd.run":
+        info.update(_run(c))
+    elif c.format == "daqd.dynamics_model":
+        info.update(_model(c))
+    else:
+        summary = h5.attr_json(c.attrs, "summary")
+        if summary is not None:
+            info["summary"] = summary
+        info["groups"] = sorted(c.data)
+    return info
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def render(info: dict) -> str:
+    lines = [f"{info['file']}: {info['format']} v{info['format_version']} (daqd {info['daqd_version']}), seed {info['seed']}"]
+    skip = {"file", "format", "format_version", "daqd_version", "seed", "config"}
+    for key, value in info.items():
+        if key in skip:
+            continue
+        if isinstance(value, dict):
+            lines.append(f"{key}:")
+            for k, v in value.items():
+                lines.append(f"  {k}: {json.dumps(v, default=float) if isinstance(v, (dict, list)) else _fmt(v)}")
+        else:
+            lines.append(f"{key}: {_fmt(value)}")
+    lines.append("config: " + json.dumps(info["config"], sort_keys=True))
+    return "\n".join(lines)

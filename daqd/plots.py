@@ -1,0 +1,95 @@
+"""Tables -> figures (matplotlib, headless). Figures read only the CSVs and run
+files of earlier stages, so editing this module reruns nothing but figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+LABELS = {"random": "Random", "qd": "QD", "mqd": "M-QD", "daqd": "DA-QD"}
+COLOURS = {"random": "tab:gray", "qd": "tab:blue", "mqd": "tab:orange", "daqd": "tab:red"}
+
+
+def _save(fig, out):
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # no timestamp in the PNG metadata: the figure is a pure function of its data
+    fig.savefig(out, dpi=150, bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
+    return out
+
+
+def sample_efficiency(csv, out):
+    """Fig. 3B/C: repertoire size and QD-score against real evaluations,
+    median and interquartile band over seeds."""
+    df = pd.read_csv(csv)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, metric, title in zip(axes, ("size", "qd_score"), ("Repertoire size", "QD-score")):
+        for algo in [a for a in LABELS if a in set(df.algorithm)]:
+            d = df[df.algorithm == algo]
+            ax.plot(d.n_evals, d[f"{metric}_median"], color=COLOURS[algo], label=f"{LABELS[algo]} (n={d.n_seeds.iloc[0]})")
+            ax.fill_between(d.n_evals, d[f"{metric}_q25"], d[f"{metric}_q75"], color=COLOURS[algo], alpha=0.2, lw=0)
+        ax.set_xlabel("real evaluations")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[0].legend(frameon=False, fontsize=8)
+    return _save(fig, out)
+
+
+def repertoire(run_path, out):
+    """Fig. 3A: each skill's final position coloured by fitness, with an arrow
+    for its final heading."""
+    from daqd import h5
+
+    run = h5.read_run(run_path)
+    x, y, yaw = run.outcome[:, 0], run.outcome[:, 1], run.outcome[:, 2]
+    fig, ax = plt.subplots(figsize=(4.6, 4))
+    sc = ax.scatter(x, y, c=run.fitness, cmap="viridis", vmin=-np.pi, vmax=0, s=8)
+    ax.quiver(x, y, np.cos(yaw), np.sin(yaw), run.fitness, cmap="viridis", clim=(-np.pi, 0),
+              angles="xy", scale_units="xy", scale=25, width=0.003)
+    fig.colorbar(sc, ax=ax, label="fitness (−|heading error|, rad)")
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.5, 1.5)
+    ax.set_ylim(-1.5, 1.5)
+    ax.set_xlabel("final x (m)")
+    ax.set_ylabel("final y (m)")
+    ax.set_title(f"{LABELS.get(run.algo, run.algo)}: {len(run.fitness)} skills, {run.n_evals:,} evals")
+    return _save(fig, out)
+
+
+REPERTOIRE_LABELS = {"daqd": "DA-QD@B", "qd": "QD@B", "qd_upper": "QD@upper"}
+
+
+def navigation(csv, out):
+    """Fig. 5: actions to reach the goal per repertoire; failed trials are drawn
+    as crosses at the action cap and counted in the labels."""
+    df = pd.read_csv(csv)
+    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
+    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
+    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.4 * len(worlds), 3 * len(damages)), squeeze=False)
+    for i, damage in enumerate(damages):
+        for j, world in enumerate(worlds):
+            ax = axes[i][j]
+            cell = df[(df.damage.astype(str) == damage) & (df.world == world)]
+            data, labels = [], []
+            for k, rep in enumerate(reps):
+                trials = cell[cell.repertoire == rep]
+                ok = trials[trials.success.astype(bool)]
+                failed = trials[~trials.success.astype(bool)]
+                data.append(ok.actions.to_numpy())
+                labels.append(f"{REPERTOIRE_LABELS[rep]}\n{len(failed)}/{len(trials)} fail")
+                if len(failed):
+                    ax.scatter(np.full(len(failed), k + 1), failed.actions, marker="x", color="tab:red", zorder=3)
+            ax.boxplot(data, showfliers=True)
+            ax.set_xticks(range(1, len(reps) + 1), labels, fontsize=7)
+            ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
+            ax.set_ylabel("actions to goal")
+            ax.grid(alpha=0.3, axis="y")
+    return _save(fig, out)

@@ -1,0 +1,1 @@
+"""Quality-diversity machinery: archive, variation, discovery loops and metrics."""

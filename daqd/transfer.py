@@ -1,0 +1,166 @@
+"""Continual skill acquisition (paper §V-C, Table I).
+
+The dynamics model learnt by DA-QD on the omni task is reused, frozen, to learn
+a forward-walking repertoire (6-D orientation descriptor) purely in
+imagination. The imagined repertoire is then executed in the simulator:
+
+- **DA-QD**: every imagined skill is evaluated for real and added to a real
+  forward archive (evaluations = imagined repertoire size);
+- **DA-QD (20-shot)**: the 20 imagined skills with the lowest disagreement,
+  executed: best and mean real return;
+- **DA-QD (0-shot)**: of those 20, the one with the best imagined return.
+
+The imagined run is the ordinary discovery loop (``algo="qd"``) whose evaluator
+is the model: one code path, a Trajectory either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from daqd import h5
+from daqd.config import from_dict, require
+from daqd.qd.archive import ArchiveConfig
+from daqd.qd.discovery import Discovery, DiscoveryConfig, archive_arrays, new_archive
+from daqd.tasks import final_outcome, get_task
+from daqd.trajectory import Trajectory
+
+TASK = "forward"
+
+
+@dataclass(frozen=True)
+class TransferStage:
+    sim: dict = field(default_factory=dict)
+    archive: dict = field(default_factory=dict)
+    discovery: dict = field(default_factory=dict)
+    few_shot: int = 20
+
+    def __post_init__(self):
+        require(self.few_shot >= 1, f"few_shot must be >= 1, got {self.few_shot}")
+
+
+class ImaginedEvaluator:
+    """The real evaluator's interface, answered by a frozen dynamics model.
+
+    Returns the Trajectory the descriptor and fitness are read from: member 0's
+    or the members' mean (``aggregate``), shape (B, T+1, 48).
+    """
+
+    def __init__(self, model, start_state: np.ndarray, aggregate: str):
+        self.model, self.start_state, self.aggregate = model, start_state, aggregate
+
+    def rollouts(self, genotypes: np.ndarray) -> Trajectory:
+        from daqd.models.imagination import imagine
+
+        return imagine(self.model, genotypes, self.start_state)
+
+    def __call__(self, genotypes: np.ndarray) -> Trajectory:
+        from daqd.models.imagination import aggregate_states
+
+        traj = self.rollouts(genotypes)
+        return Trajectory(aggregate_states(traj, self.aggregate).astype(np.float64), traj.actions[0])
+
+    def disagreement(self, genotypes: np.ndarray) -> np.ndarray:
+        from daqd.models.imagination import disagreement
+
+        return disagreement(self.rollouts(genotypes)).astype(np.float64)
+
+
+def load_model(path):
+    """(ensemble, start_state) from a ``daqd.dynamics_model`` file."""
+    from daqd.models.ensemble import ProbabilisticEnsemble
+
+    content = h5.read_file(path, "daqd.dynamics_model")
+    return ProbabilisticEnsemble.from_state(content.data["model"]), np.asarray(content.data["start_state"], float), content
+
+
+def select_few_shot(disagreement: np.ndarray, imagined_return: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    """Indices of the ``n`` lowest-disagreement skills (ties by index), and the
+    one among them with the best imagined return (the 0-shot choice)."""
+    order = np.lexsort((np.arange(len(disagreement)), disagreement))
+    chosen = order[: min(n, len(order))]
+    zero_shot = int(chosen[np.argmax(imagined_return[chosen])])
+    return chosen, zero_shot
+
+
+def _summary(fitness: np.ndarray) -> dict:
+    return {"best_return": float(np.max(fitness)), "mean_return": float(np.mean(fitness))}
+
+
+def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage = TransferStage(),
+             workers: int = 1, progress: bool = True) -> Path:
+    from tqdm.auto import tqdm
+
+    from daqd.hexapod.evaluator import Evaluator
+    from daqd.hexapod.sim import SimConfig
+
+    task = get_task(TASK)
+    archive_cfg = from_dict(ArchiveConfig, {"l": task.archive_l, **stage.archive}, "archive")
+    loop_cfg = from_dict(DiscoveryConfig, stage.discovery, "discovery")
+    sim_cfg = from_dict(SimConfig, stage.sim, "sim")
+    model, start_state, model_file = load_model(model_path)
+    imagined_eval = ImaginedEvaluator(model, start_state, loop_cfg.aggregate)
+
+    # 1. QD in imagination, model frozen, from random initialisation
+    run = Discovery(task=task, algo="qd", evaluate=imagined_eval, archive_cfg=archive_cfg, cfg=loop_cfg,
+                    seed=seed, budget=imagined)
+    with tqdm(total=imagined, unit="imagined", desc="imagine forward", disable=not progress) as bar:
+        while not run.finished:
+            before = run.n_evals
+            row = run.step()
+            bar.update(run.n_evals - before)
+            bar.set_postfix(size=row["size"], refresh=False)
+    imagined_archive = archive_arrays(run.archive)
+    imagined_archive["disagreement"] = imagined_eval.disagreement(imagined_archive["genotypes"])
+    n = len(imagined_archive["fitness"])
+
+    # 2. every imagined skill in the simulator, into a real forward archive
+    with Evaluator(workers=workers, config=sim_cfg) as evaluator:
+        traj = evaluator.evaluate(imagined_archive["genotypes"])
+    real_desc, real_fit = task.evaluate(traj.states)
+    real = new_archive(task, archive_cfg)
+    real.add(imagined_archive["genotypes"], real_desc, real_fit,
+             extra={"outcome": final_outcome(traj.states), "disagreement": imagined_archive["disagreement"][:, None]})
+    real_archive = archive_arrays(real)
+
+    # 3. zero- and few-shot selection by lowest disagreement; the chosen skills
+    #    were among those just executed (episodes are deterministic), so their
+    #    real returns are read, not re-simulated.
+    chosen, zero = select_few_shot(imagined_archive["disagreement"], imagined_archive["fitness"], stage.few_shot)
+    rows = {
+        "DA-QD": {"evaluations": n, **_summary(real_archive["fitness"]), "repertoire_size": len(real)},
+        "DA-QD (20-shot)": {"evaluations": len(chosen), **_summary(real_fit[chosen]), "repertoire_size": None},
+        "DA-QD (0-shot)": {"evaluations": 1, "best_return": float(real_fit[zero]), "mean_return": None,
+                           "repertoire_size": None},
+    }
+    config = {
+        "task": TASK, "imagined": int(imagined), "seed": int(seed), "model": str(model_path),
+        "model_config": model_file.config, "few_shot": stage.few_shot,
+        "sim": dataclasses.asdict(sim_cfg), "archive": dataclasses.asdict(archive_cfg),
+        "discovery": dataclasses.asdict(loop_cfg),
+    }
+    arrays = {
+        "imagined_archive": imagined_archive,
+        "imagined_metrics": run.metrics_table(),
+        "real_evaluation": {"descriptors": real_desc, "fitness": real_fit},
+        "real_archive": real_archive,
+        "few_shot": {"indices": chosen.astype(np.int64), "zero_shot_index": np.int64(zero)},
+    }
+    attrs = {"imagined_size": n, "summary": rows, "n_model_evals": run.n_evals}
+    return h5.write_file(out, "daqd.transfer", arrays, attrs=attrs, config=config, seed=seed)
+
+
+def imagined_archive_size(path) -> int:
+    """The imagined repertoire size of a transfer file (the "QD (Equivalent)" budget)."""
+    content = h5.read_file(path, "daqd.transfer")
+    return int(content.attrs["imagined_size"])
+
+
+def table_rows(path) -> dict[str, dict]:
+    """The per-seed rows of Table I stored in a transfer file."""
+    content = h5.read_file(path, "daqd.transfer")
+    return h5.attr_json(content.attrs, "summary")

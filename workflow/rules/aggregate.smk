@@ -1,0 +1,124 @@
+# Tables and figures. Cheap, single-threaded, run on the submit host under SLURM.
+
+
+rule table1:
+    """Table I: one row per line of the paper's table, medians and quartiles over seeds."""
+    input:
+        transfer=expand(transfer_file("{seed}"), seed=SEEDS),
+        qd_equivalent=expand(forward_run("qd_equivalent", "{seed}"), seed=SEEDS),
+        qd_upper=expand(forward_run("qd_upper", "{seed}"), seed=SEEDS),
+        code=stage_sources("aggregate"),
+    output:
+        csv=report(
+            "results/table1.csv",
+            caption="../report/table1.rst",
+            category="Table I: continual acquisition",
+        ),
+        md="results/table1.md",
+    log:
+        "logs/aggregate/table1.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd aggregate table1 --transfer {input.transfer}"
+        " --qd-equivalent {input.qd_equivalent} --qd-upper {input.qd_upper}"
+        " --out {output.csv} > {log} 2>&1"
+
+
+rule sample_efficiency:
+    """Fig. 3 data: repertoire size and QD score against real evaluations."""
+    input:
+        runs=expand(omni_run("{algo}", "{seed}"), algo=OMNI_ALGOS, seed=SEEDS),
+        code=stage_sources("aggregate"),
+    output:
+        csv="results/sample_efficiency.csv",
+    log:
+        "logs/aggregate/sample_efficiency.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd aggregate sample-efficiency --runs {input.runs} --out {output.csv} > {log} 2>&1"
+
+
+rule navigation_table:
+    """Fig. 5 data: one row per navigation trial."""
+    input:
+        trials=navigation_trials(),
+        code=stage_sources("aggregate"),
+    output:
+        csv="results/navigation.csv",
+    log:
+        "logs/aggregate/navigation.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd aggregate navigation --trials {input.trials} --out {output.csv} > {log} 2>&1"
+
+
+rule plot_sample_efficiency:
+    input:
+        csv="results/sample_efficiency.csv",
+        code=stage_sources("plot"),
+    output:
+        png=report(
+            "results/figures/sample_efficiency.png",
+            caption="../report/sample_efficiency.rst",
+            category="Fig. 3: sample efficiency",
+        ),
+    log:
+        "logs/plot/sample_efficiency.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot sample-efficiency --csv {input.csv} --out {output.png} > {log} 2>&1"
+
+
+rule plot_repertoire:
+    input:
+        run=omni_run(
+            config["sample_efficiency"]["repertoire_figure"]["algorithm"],
+            config["sample_efficiency"]["repertoire_figure"]["seed"],
+        ),
+        code=stage_sources("plot"),
+    output:
+        png=report(
+            "results/figures/repertoire_omni.png",
+            caption="../report/repertoire_omni.rst",
+            category="Fig. 3: sample efficiency",
+        ),
+    log:
+        "logs/plot/repertoire_omni.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot repertoire --run {input.run} --out {output.png} > {log} 2>&1"
+
+
+rule plot_navigation:
+    input:
+        csv="results/navigation.csv",
+        code=stage_sources("plot"),
+    output:
+        png=report(
+            "results/figures/navigation.png",
+            caption="../report/navigation.rst",
+            category="Fig. 5: navigation",
+        ),
+    log:
+        "logs/plot/navigation.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot navigation --csv {input.csv} --out {output.png} > {log} 2>&1"

@@ -59,6 +59,24 @@ def make_optimizer(model: ProbabilisticEnsemble, config: TrainingConfig) -> torc
     return torch.optim.Adam(groups, lr=config.lr)
 
 
+def optimizer_state(optimizer: torch.optim.Optimizer) -> dict:
+    """Per-parameter moments and step counts as numpy arrays, keyed ``param{i}`` in
+    the optimiser's parameter order; hyperparameters come from the config."""
+    return {
+        f"param{i}": {k: v.detach().numpy().copy() for k, v in s.items()}
+        for i, s in optimizer.state_dict()["state"].items()
+    }
+
+
+def load_optimizer_state(optimizer: torch.optim.Optimizer, state: dict) -> None:
+    # torch.tensor copies, so later steps never write into the caller's arrays
+    restored = {
+        int(key.removeprefix("param")): {k: torch.tensor(np.asarray(v)) for k, v in s.items()}
+        for key, s in state.items()
+    }
+    optimizer.load_state_dict({"state": restored, "param_groups": optimizer.state_dict()["param_groups"]})
+
+
 def gaussian_nll(mean: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Per-member NLL without constants: mean over the batch of Σ_d[(μ−y)² e^{−2 logσ} + 2 logσ]."""
     return ((mean - target).square() * torch.exp(-2.0 * logstd) + 2.0 * logstd).sum(-1).mean(-1)

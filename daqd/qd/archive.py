@@ -41,6 +41,7 @@ rows never move and ``add`` costs no O(N) shifting.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -52,6 +53,8 @@ from daqd.config import require
 
 REJECTED, ADDED, REPLACED = 0, 1, 2
 _CORE = ("genotypes", "descriptors", "fitness")
+# per-row storage besides the extra columns: entries, then the sorted index
+_ROW_ARRAYS = ("_genotypes", "_descriptors", "_fitness", "_keys", "_order", "_where")
 
 
 @dataclass(frozen=True)
@@ -100,8 +103,8 @@ def _knn(desc, keys, order, size, b, exclude, k, best_sq, best_row):
     hi = np.searchsorted(keys[:size], b[0])
     lo = hi - 1
     while True:
-        t_lo = (keys[lo] - b[0]) ** 2 if lo >= 0 else np.inf
-        t_hi = (keys[hi] - b[0]) ** 2 if hi < size else np.inf
+        t_lo = (keys[lo] - b[0]) * (keys[lo] - b[0]) if lo >= 0 else np.inf
+        t_hi = (keys[hi] - b[0]) * (keys[hi] - b[0]) if hi < size else np.inf
         if t_lo <= t_hi:
             t, p = t_lo, lo
             lo -= 1
@@ -181,6 +184,7 @@ def _insert(desc, fit, keys, order, where, size, cand_desc, cand_fit, valid, l, 
         if not valid[c]:
             continue
         b = cand_desc[c]
+        m = 0
         if size > 0:
             m = _knn(desc, keys, order, size, b, -1, 2, best_sq, best_row)
         if size == 0 or math.sqrt(best_sq[0]) > l:
@@ -254,19 +258,24 @@ class UnstructuredArchive:
         self._descriptors = np.empty((capacity, self.descriptor_dim))
         self._fitness = np.empty(capacity)
         self._extra = {name: np.empty((capacity, w)) for name, w in self.extra_widths.items()}
+        # the sorted index: keys[p] = descriptors[order[p], 0] ascending,
+        # where[row] = p
+        self._keys = np.empty(capacity)
+        self._order = np.empty(capacity, dtype=np.int64)
+        self._where = np.empty(capacity, dtype=np.int64)
 
     def _reserve(self, capacity: int):
         if capacity <= self._fitness.shape[0]:
             return
         # doubling keeps growth amortised O(1) per entry
         new_capacity = max(capacity, 2 * self._fitness.shape[0], 64)
-        old = (self._genotypes, self._descriptors, self._fitness, self._extra)
+        old = {attr: getattr(self, attr) for attr in _ROW_ARRAYS}
+        old_extra = self._extra
         self._allocate(new_capacity)
         n = self._size
-        self._genotypes[:n] = old[0][:n]
-        self._descriptors[:n] = old[1][:n]
-        self._fitness[:n] = old[2][:n]
-        for name, arr in old[3].items():
+        for attr, arr in old.items():
+            getattr(self, attr)[:n] = arr[:n]
+        for name, arr in old_extra.items():
             self._extra[name][:n] = arr[:n]
 
     # -- read access ----------------------------------------------------------
@@ -340,7 +349,8 @@ class UnstructuredArchive:
         statuses = np.empty(b, dtype=np.int8)
         slots = np.empty(b, dtype=np.int64)
         cfg = self.config
-        self._size = _insert(self._descriptors, self._fitness, self._size, d, f, valid,
+        self._size = _insert(self._descriptors, self._fitness, self._keys, self._order, self._where,
+                             self._size, d, f, valid,
                              float(cfg.l), float(cfg.eps), int(cfg.k), statuses, slots)
         # genotypes and extras do not affect the rule, so they are written
         # after the kernel, once per row
@@ -355,15 +365,10 @@ class UnstructuredArchive:
 
     def copy(self) -> "UnstructuredArchive":
         """Independent deep copy (seeds the imagined archive each DA-QD iteration)."""
-        new = object.__new__(UnstructuredArchive)
-        new.config = self.config
-        new.descriptor_dim = self.descriptor_dim
-        new.genotype_dim = self.genotype_dim
+        new = copy.copy(self)
         new.extra_widths = dict(self.extra_widths)
-        new._size = self._size
-        new._genotypes = self._genotypes.copy()
-        new._descriptors = self._descriptors.copy()
-        new._fitness = self._fitness.copy()
+        for attr in _ROW_ARRAYS:
+            setattr(new, attr, getattr(self, attr).copy())
         new._extra = {name: arr.copy() for name, arr in self._extra.items()}
         return new
 
@@ -409,4 +414,12 @@ class UnstructuredArchive:
         for name, col in extra.items():
             archive._extra[name][:n] = col
         archive._size = n
+        archive._rebuild_index()
         return archive
+
+    def _rebuild_index(self):
+        n = self._size
+        order = np.argsort(self._descriptors[:n, 0], kind="stable")
+        self._order[:n] = order
+        self._keys[:n] = self._descriptors[order, 0]
+        self._where[order] = np.arange(n)

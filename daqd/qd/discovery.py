@@ -230,7 +230,8 @@ class Discovery:
         }
 
     def load_state(self, state: dict) -> None:
-        self.archive = UnstructuredArchive.from_state(state["archive"])
+        c = self.archive_cfg
+        self.archive = UnstructuredArchive.from_state(state["archive"], c.l, c.eps, c.k)
         self.rng.bit_generator.state = json.loads(state["rng"])
         it, ne, nm, isz, fin = (int(v) for v in state["counters"])
         self.iteration, self.n_evals, self.n_model_evals, self.imagined_size, self.finished = it, ne, nm, isz, bool(fin)

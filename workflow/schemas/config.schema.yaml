@@ -26,7 +26,15 @@ $defs:
     description: SimConfig of daqd.hexapod.sim (shared by every simulator stage).
     type: object
     additionalProperties: false
-    properties: {}
+    properties:
+      physics_step: {$ref: "#/$defs/pos_number", description: pybullet time step (s)}
+      control_dt: {$ref: "#/$defs/pos_number", description: control period (s)}
+      settle_s: {$ref: "#/$defs/nonneg_number", description: settling time before the gait (s)}
+      drop_height: {$ref: "#/$defs/nonneg_number", description: initial base height (m)}
+      episode_steps: {$ref: "#/$defs/pos_int", description: control steps per episode}
+      friction: {$ref: "#/$defs/nonneg_number"}
+      solver_iterations: {$ref: "#/$defs/pos_int"}
+      gravity: {$ref: "#/$defs/nonneg_number", description: magnitude (m/s^2)}
 
   archive:
     description: ArchiveConfig of daqd.qd.archive (unstructured archive).
@@ -49,8 +57,8 @@ $defs:
       line_sigma: {$ref: "#/$defs/nonneg_number"}
       min_imagined_additions: {$ref: "#/$defs/pos_int"}
       max_imagined_generations:
-        description: cap on imagined generations per iteration (null = no cap, as the authors)
-        oneOf: [{$ref: "#/$defs/pos_int"}, {type: "null"}]
+        description: cap on imagined generations per DA-QD iteration (the authors had none)
+        $ref: "#/$defs/pos_int"
       stop_on_empty_imagination: {type: boolean}
       aggregate: {enum: [member0, mean]}
 
@@ -61,6 +69,13 @@ $defs:
     properties:
       members: {$ref: "#/$defs/pos_int"}
       hidden: {$ref: "#/$defs/hidden_layers"}
+      logstd_min: {type: number}
+      logstd_max: {type: number}
+      weight_decay:
+        description: per layer (hidden layers + output)
+        type: array
+        minItems: 1
+        items: {$ref: "#/$defs/nonneg_number"}
 
   training:
     description: TrainingConfig of daqd.models.training.
@@ -68,7 +83,11 @@ $defs:
     additionalProperties: false
     properties:
       lr: {$ref: "#/$defs/pos_number"}
-      batch_size: {$ref: "#/$defs/pos_int"}
+      batch_size: {$ref: "#/$defs/pos_int", description: per member}
+      holdout_fraction: {$ref: "#/$defs/fraction"}
+      holdout_max: {$ref: "#/$defs/pos_int"}
+      patience: {$ref: "#/$defs/pos_int", description: epochs below min_improvement before stopping}
+      min_improvement: {$ref: "#/$defs/nonneg_number", description: relative holdout-loss improvement}
       max_steps: {$ref: "#/$defs/pos_int"}
       train_every_iterations: {$ref: "#/$defs/pos_int"}
       train_every_evals: {$ref: "#/$defs/pos_int"}
@@ -80,6 +99,13 @@ $defs:
     properties:
       hidden: {$ref: "#/$defs/pos_int"}
       lr: {$ref: "#/$defs/pos_number"}
+      batch_size: {$ref: "#/$defs/pos_int"}
+      holdout_fraction: {$ref: "#/$defs/fraction"}
+      patience: {$ref: "#/$defs/pos_int"}
+      min_improvement: {$ref: "#/$defs/nonneg_number"}
+      max_steps: {$ref: "#/$defs/pos_int"}
+      train_every_iterations: {$ref: "#/$defs/pos_int"}
+      train_every_evals: {$ref: "#/$defs/pos_int"}
 
   navigation_trial:
     description: NavigationConfig of daqd.navigation (its `sim` is the top-level `sim`).

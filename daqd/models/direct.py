@@ -1,0 +1,160 @@
+"""M-QD's direct model: genotype -> (fitness, descriptor), the authors'
+DeterministicQDSurrogate (36 -> 64 ReLU -> 1 + D) with its trainer.
+
+Trained on the current real archive (not every evaluation), warm-started, with
+inputs and outputs standardised by the statistics of the data of each fit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from daqd.config import require
+from daqd.hexapod.controller import N_PARAMS
+from daqd.models.ensemble import MIN_STD, config_from_state, config_state
+from daqd.models.training import load_optimizer_state, optimizer_state
+
+
+@dataclass(frozen=True)
+class DirectConfig:
+    hidden: int = 64
+    lr: float = 1e-3
+    batch_size: int = 32
+    holdout_fraction: float = 0.2
+    patience: int = 2
+    min_improvement: float = 0.01
+    max_steps: int = 10_000
+    # the authors' direct variant trains on the same schedule as DA-QD's model
+    train_every_iterations: int = 40
+    train_every_evals: int = 500
+
+    def __post_init__(self):
+        require(self.hidden >= 1, f"direct.hidden must be >= 1, got {self.hidden}")
+        require(self.lr > 0, f"direct.lr must be > 0, got {self.lr}")
+        require(self.batch_size >= 1, f"direct.batch_size must be >= 1, got {self.batch_size}")
+        require(0 < self.holdout_fraction < 1, f"direct.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
+        require(self.patience >= 1, f"direct.patience must be >= 1, got {self.patience}")
+        require(self.min_improvement >= 0, f"direct.min_improvement must be >= 0, got {self.min_improvement}")
+        require(self.max_steps >= 1, f"direct.max_steps must be >= 1, got {self.max_steps}")
+        require(self.train_every_iterations >= 1, "direct.train_every_iterations must be >= 1")
+        require(self.train_every_evals >= 0, "direct.train_every_evals must be >= 0")
+
+
+def _stats(x: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    mean = x.mean(axis=0, dtype=np.float64)
+    std = x.std(axis=0, dtype=np.float64)
+    std[std < MIN_STD] = 1.0
+    return torch.from_numpy(mean.astype(np.float32)), torch.from_numpy(std.astype(np.float32))
+
+
+class DirectModel:
+    def __init__(self, descriptor_dim: int, config: DirectConfig = DirectConfig(), seed: int = 0):
+        self.config = config
+        self.descriptor_dim = int(descriptor_dim)
+        generator = torch.Generator().manual_seed(int(seed))
+        self.net = torch.nn.Sequential(
+            torch.nn.Linear(N_PARAMS, config.hidden), torch.nn.ReLU(), torch.nn.Linear(config.hidden, 1 + descriptor_dim)
+        )
+        for layer in (self.net[0], self.net[2]):
+            torch.nn.init.xavier_uniform_(layer.weight, generator=generator)
+            torch.nn.init.zeros_(layer.bias)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        n_out = 1 + descriptor_dim
+        self.normaliser = {
+            "input_mean": torch.zeros(N_PARAMS),
+            "input_std": torch.ones(N_PARAMS),
+            "output_mean": torch.zeros(n_out),
+            "output_std": torch.ones(n_out),
+        }
+
+    def _inputs(self, genotypes) -> torch.Tensor:
+        g = torch.as_tensor(np.asarray(genotypes, np.float32))
+        return (g - self.normaliser["input_mean"]) / self.normaliser["input_std"]
+
+    def predict(self, genotypes) -> tuple[np.ndarray, np.ndarray]:
+        """Descriptors (B, D) and fitness (B,)."""
+        with torch.inference_mode():
+            out = self.net(self._inputs(genotypes)) * self.normaliser["output_std"] + self.normaliser["output_mean"]
+        out = out.numpy()
+        return out[:, 1:].copy(), out[:, 0].copy()
+
+    def fit(self, genotypes, descriptors, fitness, rng: np.random.Generator) -> dict:
+        """Warm-started MSE fit with a holdout split and early stopping."""
+        g = np.asarray(genotypes, np.float32)
+        targets = np.concatenate([np.asarray(fitness, np.float32)[:, None], np.asarray(descriptors, np.float32)], 1)
+        n = len(g)
+        if n < 2:
+            raise ValueError(f"the direct model needs at least 2 examples, got {n}")
+        cfg = self.config
+        self.normaliser["input_mean"], self.normaliser["input_std"] = _stats(g)
+        self.normaliser["output_mean"], self.normaliser["output_std"] = _stats(targets)
+        x = self._inputs(g)
+        y = (torch.from_numpy(targets) - self.normaliser["output_mean"]) / self.normaliser["output_std"]
+        perm = torch.from_numpy(rng.permutation(n))
+        n_train = int((1.0 - cfg.holdout_fraction) * n)  # >= 1 for n >= 2, leaves >= 1 out
+        x_train, y_train = x[perm[:n_train]], y[perm[:n_train]]
+        x_test, y_test = x[perm[n_train:]], y[perm[n_train:]]
+
+        history: list[float] = []
+        best = math.inf
+        stale = epochs = steps = 0
+        while stale < cfg.patience and steps < cfg.max_steps:
+            order = torch.from_numpy(rng.permutation(n_train))
+            for lo in range(0, n_train, cfg.batch_size):
+                if steps == cfg.max_steps:
+                    break
+                rows = order[lo : lo + cfg.batch_size]
+                loss = F.mse_loss(self.net(x_train[rows]), y_train[rows])
+                self.optimizer.zero_grad()
+                loss.backward()
+                self.optimizer.step()
+                steps += 1
+            with torch.no_grad():
+                loss = F.mse_loss(self.net(x_test), y_test).item()
+            history.append(loss)
+            if epochs == 0 or (best - loss) / abs(best) > cfg.min_improvement:
+                best, stale = loss, 0
+            else:
+                stale += 1
+            epochs += 1
+        return {
+            "epochs": epochs,
+            "steps": steps,
+            "holdout_loss_history": history,
+            "holdout_loss": history[-1],
+            "n_samples": n,
+        }
+
+    def state(self) -> dict:
+        return {
+            "config": config_state(self.config),
+            "descriptor_dim": np.int64(self.descriptor_dim),
+            "weights": {k: v.detach().numpy().copy() for k, v in self.net.state_dict().items()},
+            "normaliser": {k: v.numpy().copy() for k, v in self.normaliser.items()},
+            "optimizer": optimizer_state(self.optimizer),
+        }
+
+    def load_state(self, state: dict) -> None:
+        config = config_from_state(DirectConfig, state["config"])
+        if config != self.config or int(state["descriptor_dim"]) != self.descriptor_dim:
+            raise ValueError(
+                f"direct model state is for {config} with D={int(state['descriptor_dim'])}, "
+                f"this model is {self.config} with D={self.descriptor_dim}"
+            )
+        self.net.load_state_dict({k: torch.tensor(np.asarray(v)) for k, v in state["weights"].items()})
+        self.normaliser = {k: torch.tensor(np.asarray(v, np.float32)) for k, v in state["normaliser"].items()}
+        load_optimizer_state(self.optimizer, state["optimizer"])
+
+    def architecture(self) -> dict:
+        return {
+            "type": "direct",
+            "layer_sizes": [N_PARAMS, self.config.hidden, 1 + self.descriptor_dim],
+            "activation": "relu",
+            "outputs": "standardised [fitness, descriptor]",
+            "parameters": int(sum(p.numel() for p in self.net.parameters())),
+        }

@@ -1,0 +1,281 @@
+"""The evaluators the discovery loop plugs in for imagination: a dynamics ensemble
+(DA-QD) or a direct genotype -> (descriptor, fitness) model (M-QD).
+
+Both see every real evaluation through ``observe``, train on the authors'
+schedule (iteration % 40 == 0, or more than 500 real evaluations since the last
+training), and expose their full state as nested dicts of numpy values, so a run
+resumed from ``state()`` continues bit for bit.
+
+Transitions: a real episode has 301 states and 300 actions, so it yields 300
+transitions (s_t, a_t, s_{t+1}), t = 0..299.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from daqd.models.direct import DirectConfig, DirectModel
+from daqd.models.ensemble import EnsembleConfig, ProbabilisticEnsemble, config_state
+from daqd.models.imagination import aggregate, disagreement, imagine
+from daqd.models.replay import ReplayBuffer
+from daqd.models.training import (
+    TrainingConfig,
+    load_optimizer_state,
+    make_optimizer,
+    optimizer_state,
+    train,
+)
+from daqd.tasks import get_task
+from daqd.trajectory import STATE_DIM, Trajectory
+
+
+class Surrogate(Protocol):
+    def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def observe(self, genotypes: np.ndarray, trajectory: Trajectory, descriptors, fitness) -> None: ...
+    def maybe_train(self, iteration: int, archive) -> dict | None: ...
+    def state(self) -> dict: ...
+    def load_state(self, state: dict) -> None: ...
+    def summary(self) -> dict: ...
+
+
+# --- numpy Generator state as a fixed-size integer array (HDF5-friendly) --------
+
+_MASK64 = (1 << 64) - 1
+
+
+def rng_state(rng: np.random.Generator) -> np.ndarray:
+    """PCG64 state (128-bit state and increment) as uint64 [s_hi, s_lo, i_hi, i_lo, has_uint32, uinteger]."""
+    st = rng.bit_generator.state
+    if st["bit_generator"] != "PCG64":
+        raise ValueError(f"only PCG64 generators are resumable, got {st['bit_generator']}")
+    s, inc = st["state"]["state"], st["state"]["inc"]
+    return np.array(
+        [s >> 64, s & _MASK64, inc >> 64, inc & _MASK64, st["has_uint32"], st["uinteger"]], dtype=np.uint64
+    )
+
+
+def rng_from_state(array) -> np.random.Generator:
+    v = [int(x) for x in np.asarray(array, np.uint64)]
+    bit_generator = np.random.PCG64()
+    bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": (v[0] << 64) | v[1], "inc": (v[2] << 64) | v[3]},
+        "has_uint32": v[4],
+        "uinteger": v[5],
+    }
+    return np.random.Generator(bit_generator)
+
+
+def training_due(iteration: int, evals_since_train: int, every_iterations: int, every_evals: int) -> bool:
+    return iteration % every_iterations == 0 or evals_since_train > every_evals
+
+
+class _TrainingLog:
+    """Per training call: iteration, epochs, steps, examples, and each epoch's holdout loss."""
+
+    def __init__(self):
+        self.calls: list[dict] = []
+
+    def record(self, iteration: int, info: dict, n_examples: int) -> None:
+        self.calls.append(
+            {
+                "iteration": int(iteration),
+                "epochs": int(info["epochs"]),
+                "steps": int(info["steps"]),
+                "n_examples": int(n_examples),
+                "holdout_loss": [float(x) for x in info["holdout_loss_history"]],
+            }
+        )
+
+    @property
+    def last_loss(self) -> float | None:
+        return self.calls[-1]["holdout_loss"][-1] if self.calls else None
+
+    def state(self) -> dict:
+        def ints(key):
+            return np.array([c[key] for c in self.calls], np.int64)
+
+        losses = [x for c in self.calls for x in c["holdout_loss"]]
+        return {
+            "iteration": ints("iteration"),
+            "epochs": ints("epochs"),  # splits holdout_loss into calls
+            "steps": ints("steps"),
+            "n_examples": ints("n_examples"),
+            "holdout_loss": np.array(losses, np.float64),
+        }
+
+    def load_state(self, state: dict) -> None:
+        losses = np.asarray(state["holdout_loss"], np.float64).tolist()
+        bounds = np.cumsum(np.concatenate([[0], np.asarray(state["epochs"], np.int64)]))
+        self.calls = [
+            {
+                "iteration": int(it),
+                "epochs": int(ep),
+                "steps": int(st),
+                "n_examples": int(nx),
+                "holdout_loss": losses[bounds[i] : bounds[i + 1]],
+            }
+            for i, (it, ep, st, nx) in enumerate(
+                zip(state["iteration"], state["epochs"], state["steps"], state["n_examples"])
+            )
+        ]
+
+    def summary(self) -> dict:
+        return {
+            "trainings": len(self.calls),
+            "last_holdout_loss": self.last_loss,
+            "holdout_history": [c["holdout_loss"] for c in self.calls],
+            "steps_total": sum(c["steps"] for c in self.calls),
+        }
+
+
+def _info(info: dict, n_examples: int) -> dict:
+    return {
+        "holdout_loss": info["holdout_loss"],
+        "steps": info["steps"],
+        "epochs": info["epochs"],
+        "n_transitions": n_examples,
+    }
+
+
+class DynamicsSurrogate:
+    """DA-QD: imagined rollouts of a probabilistic ensemble trained on every real transition."""
+
+    def __init__(
+        self,
+        task,
+        start_state,
+        ensemble_cfg: EnsembleConfig = EnsembleConfig(),
+        training_cfg: TrainingConfig = TrainingConfig(),
+        aggregate: str = "member0",
+        seed: int = 0,
+        rng: np.random.Generator | None = None,
+        replay_capacity: int = 1_000_000,
+        chunk: int | None = None,
+    ):
+        if aggregate not in ("member0", "mean"):
+            raise ValueError(f"aggregate must be 'member0' or 'mean', got {aggregate!r}")
+        self.task = get_task(task) if isinstance(task, str) else task
+        self.start_state = np.asarray(start_state, np.float32).reshape(STATE_DIM)
+        self.training_cfg = training_cfg
+        self.aggregate = aggregate
+        self.chunk = chunk
+        self.model = ProbabilisticEnsemble(ensemble_cfg, seed)
+        self.optimizer = make_optimizer(self.model, training_cfg)
+        self.buffer = ReplayBuffer(replay_capacity)
+        self.rng = np.random.default_rng(seed) if rng is None else rng
+        self.evals_since_train = 0
+        self.log = _TrainingLog()
+
+    def predict(self, genotypes):
+        trajectory = imagine(self.model, genotypes, self.start_state, self.chunk)
+        descriptors, fitness = aggregate(trajectory, self.task, self.aggregate)
+        return descriptors, fitness, disagreement(trajectory)
+
+    def observe(self, genotypes, trajectory: Trajectory, descriptors=None, fitness=None) -> None:
+        self.buffer.add(*trajectory.transitions())
+        self.evals_since_train += len(genotypes)
+
+    def maybe_train(self, iteration: int, archive=None) -> dict | None:
+        cfg = self.training_cfg
+        if len(self.buffer) < 2 or not training_due(
+            iteration, self.evals_since_train, cfg.train_every_iterations, cfg.train_every_evals
+        ):
+            return None
+        info = train(self.model, self.optimizer, self.buffer, cfg, self.rng)
+        self.evals_since_train = 0
+        self.log.record(iteration, info, info["n_transitions"])
+        return _info(info, info["n_transitions"])
+
+    def state(self) -> dict:
+        return {
+            "kind": np.str_("dynamics"),
+            "model": self.model.state(),
+            "optimizer": optimizer_state(self.optimizer),
+            "replay": self.buffer.state(),
+            "rng": rng_state(self.rng),
+            "evals_since_train": np.int64(self.evals_since_train),
+            "history": self.log.state(),
+            "training_config": config_state(self.training_cfg),
+            "aggregate": np.str_(self.aggregate),
+            "start_state": self.start_state.copy(),
+        }
+
+    def load_state(self, state: dict) -> None:
+        self.model.load_state(state["model"])
+        load_optimizer_state(self.optimizer, state["optimizer"])
+        self.buffer = ReplayBuffer.from_state(state["replay"])
+        self.rng = rng_from_state(state["rng"])
+        self.evals_since_train = int(state["evals_since_train"])
+        self.log.load_state(state["history"])
+
+    def summary(self) -> dict:
+        return {
+            "kind": "dynamics",
+            "architecture": self.model.architecture(),
+            "transitions_seen": self.buffer.transitions_seen,
+            "replay_size": len(self.buffer),
+            "evals_since_train": self.evals_since_train,
+            **self.log.summary(),
+        }
+
+
+class DirectSurrogate:
+    """M-QD: a direct genotype -> (descriptor, fitness) model fitted on the real archive."""
+
+    def __init__(self, task, direct_cfg: DirectConfig = DirectConfig(), seed: int = 0, rng: np.random.Generator | None = None):
+        self.task = get_task(task) if isinstance(task, str) else task
+        self.config = direct_cfg
+        self.model = DirectModel(self.task.descriptor_dim, direct_cfg, seed)
+        self.rng = np.random.default_rng(seed) if rng is None else rng
+        self.evals_since_train = 0
+        self.evals_seen = 0
+        self.log = _TrainingLog()
+
+    def predict(self, genotypes):
+        descriptors, fitness = self.model.predict(genotypes)
+        return descriptors, fitness, np.zeros(len(fitness), fitness.dtype)
+
+    def observe(self, genotypes, trajectory=None, descriptors=None, fitness=None) -> None:
+        self.evals_since_train += len(genotypes)
+        self.evals_seen += len(genotypes)
+
+    def maybe_train(self, iteration: int, archive) -> dict | None:
+        cfg = self.config
+        if len(archive.fitness) < 2 or not training_due(
+            iteration, self.evals_since_train, cfg.train_every_iterations, cfg.train_every_evals
+        ):
+            return None
+        info = self.model.fit(archive.genotypes, archive.descriptors, archive.fitness, self.rng)
+        self.evals_since_train = 0
+        self.log.record(iteration, info, info["n_samples"])
+        # n_transitions: the training examples, here archive members
+        return _info(info, info["n_samples"])
+
+    def state(self) -> dict:
+        return {
+            "kind": np.str_("direct"),
+            "model": self.model.state(),
+            "rng": rng_state(self.rng),
+            "evals_since_train": np.int64(self.evals_since_train),
+            "evals_seen": np.int64(self.evals_seen),
+            "history": self.log.state(),
+        }
+
+    def load_state(self, state: dict) -> None:
+        self.model.load_state(state["model"])
+        self.rng = rng_from_state(state["rng"])
+        self.evals_since_train = int(state["evals_since_train"])
+        self.evals_seen = int(state["evals_seen"])
+        self.log.load_state(state["history"])
+
+    def summary(self) -> dict:
+        return {
+            "kind": "direct",
+            "architecture": self.model.architecture(),
+            "evals_seen": self.evals_seen,
+            "evals_since_train": self.evals_since_train,
+            **self.log.summary(),
+        }

@@ -1,0 +1,79 @@
+"""Cheap stand-ins for the simulator and the learned models, for loop tests.
+
+The fake robot walks to a final position that is a smooth function of the
+parameters, so archives fill, improve and replace like real ones, in
+microseconds instead of seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from daqd.trajectory import ACTION_DIM, POS, ROTVEC, STATE_DIM, T, Trajectory
+
+
+def fake_final(params: np.ndarray) -> np.ndarray:
+    p = np.asarray(params, float)
+    x = 1.2 * np.sin(3 * p[:, 0] + p[:, 2]) * p[:, 4]
+    y = 1.2 * np.cos(2 * p[:, 1] - p[:, 3]) * p[:, 5]
+    yaw = np.pi * (2 * p[:, 6] - 1)
+    return np.stack([x, y, yaw], axis=1)
+
+
+def fake_states(params: np.ndarray) -> np.ndarray:
+    final = fake_final(params)
+    states = np.zeros((len(final), T + 1, STATE_DIM))
+    frac = np.linspace(0, 1, T + 1)[None, :, None]
+    states[:, :, POS.start : POS.start + 2] = frac * final[:, None, :2]
+    states[:, :, ROTVEC.start + 2] = frac[..., 0] * final[:, None, 2]
+    # some roll so that the forward descriptor is not constant
+    states[:, :, ROTVEC.start] = 0.05 * np.sin(np.arange(T + 1) / 7.0)[None] * (params[:, 7:8] - 0.5)
+    return states
+
+
+class FakeEvaluator:
+    """Records every genotype it evaluates, to check what reached 'reality'."""
+
+    def __init__(self):
+        self.seen: list[np.ndarray] = []
+
+    def __call__(self, params) -> Trajectory:
+        params = np.asarray(params, float)
+        self.seen.append(params.copy())
+        return Trajectory(fake_states(params), np.zeros((len(params), T, ACTION_DIM)))
+
+
+class PerfectSurrogate:
+    """Predicts exactly what the fake evaluator will return."""
+
+    def __init__(self, task, noise: float = 0.0, seed: int = 0):
+        self.task, self.noise = task, noise
+        self.rng = np.random.default_rng(seed)
+        self.observed = 0
+        self.trainings = []
+
+    def predict(self, genotypes):
+        d, f = self.task.evaluate(fake_states(genotypes))
+        if self.noise:
+            d = d + self.noise * self.rng.standard_normal(d.shape)
+        return d, f, np.abs(d[:, 0] - 0.5)
+
+    def observe(self, genotypes, trajectory, descriptors, fitness):
+        self.observed += len(genotypes)
+
+    def maybe_train(self, iteration, archive):
+        if iteration % 3 == 0:
+            self.trainings.append(iteration)
+            return {"holdout_loss": 1.0 / (1 + iteration)}
+        return None
+
+    def state(self):
+        return {"rng": self.rng.bit_generator.state, "observed": self.observed, "trainings": list(self.trainings)}
+
+    def load_state(self, state):
+        self.rng.bit_generator.state = state["rng"]
+        self.observed = state["observed"]
+        self.trainings = list(state["trainings"])
+
+    def summary(self):
+        return {}

@@ -1,0 +1,34 @@
+# Smoke preset: every target in a few minutes on 2 cores (tests, CI).
+#   snakemake -c2 --configfile workflow/presets/smoke.yaml
+# Merged key by key over config.yaml. The numbers are far too small for science; they
+# exercise every rule, every CLI stage and every artefact format.
+seeds: [0]
+workers: 2
+
+ensemble:
+  members: 4
+  hidden: [32, 32]
+training:
+  max_steps: 200
+direct:
+  hidden: 16
+
+sample_efficiency:
+  budget:
+    random: 300
+    qd: 400          # > daqd, so that QD@B is a real snapshot of this run
+    mqd: 300
+    daqd: 300
+  repertoire_figure: {algorithm: daqd, seed: 0}
+
+continual:
+  imagined: 1000
+  few_shot: 5
+  qd_equivalent: imagined
+  qd_upper: 300
+
+navigation:
+  qd_snapshot: null
+  trial:
+    max_actions: 3
+    mcts: {trees: 1, iterations: 50}

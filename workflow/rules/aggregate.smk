@@ -7,7 +7,7 @@ rule table1:
         transfer=expand(transfer_file("{seed}"), seed=SEEDS),
         qd_equivalent=expand(forward_run("qd_equivalent", "{seed}"), seed=SEEDS),
         qd_upper=expand(forward_run("qd_upper", "{seed}"), seed=SEEDS),
-        code=stage_sources("aggregate"),
+        code=stage_sources("table1"),
     output:
         csv=report(
             "results/table1.csv",
@@ -15,6 +15,7 @@ rule table1:
             category="Table I: continual acquisition",
         ),
         md="results/table1.md",
+        long="results/table1_long.csv",
     log:
         "logs/aggregate/table1.log",
     localrule: True

@@ -90,21 +90,23 @@ def sources(*parts):
 
 
 # What each stage runs. The shared core: version (written into every file), the typed
-# config machinery and the HDF5 layer. cli.py is deliberately absent: it only parses
-# arguments, and listing it would rerun every stage for a change to one subcommand
-# (after a change to a stage's CLI semantics use `-R <rule>`).
+# config machinery and the HDF5 layer. Not listed on purpose (UNTRACKED_SOURCES): cli.py
+# only parses arguments, and listing it would rerun every stage for a change to one
+# subcommand (after changing what a stage's options mean, use `-R <rule>`); inspect.py
+# and benchmarks/ are not run by any rule.
 CORE = ("__init__.py", "config.py", "h5.py")
 SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
 STAGE_SOURCES = {
-    "discover": CORE + SIMULATION + ("qd",),
-    "discover_model": CORE + SIMULATION + ("qd", "models"),
+    # random / QD: no model code (M-QD and DA-QD add models/)
+    "discover": CORE + SIMULATION + ("qd", "experiment.py"),
+    "discover_model": CORE + SIMULATION + ("qd", "experiment.py", "models"),
     "transfer": CORE + SIMULATION + ("qd", "models", "transfer.py"),
-    "navigate": CORE + SIMULATION + ("navigation",),
+    "navigate": CORE + SIMULATION + ("qd", "navigation"),
     "aggregate": CORE + ("aggregate.py",),
+    "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
     "plot": CORE + ("plots.py",),
 }
-# Modules of the package no stage lists on purpose (tests check every module is claimed).
-UNTRACKED_SOURCES = ("cli.py",)
+UNTRACKED_SOURCES = ("cli.py", "inspect.py", "benchmarks")
 
 
 def stage_sources(stage):

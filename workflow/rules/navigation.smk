@@ -23,5 +23,5 @@ rule navigate:
     shell:
         "daqd navigate --repertoire {input.run}{params.snapshot}"
         " --damage {wildcards.damage} --world {wildcards.world} --seed {wildcards.seed}"
-        " --out {output.trial} --config-json {params.config_json:q}"
+        " --out {output.trial} --config-json {params.config_json:q} --no-progress"
         " > {log} 2>&1"

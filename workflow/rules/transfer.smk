@@ -23,5 +23,5 @@ rule transfer:
     shell:
         "daqd transfer --model {input.model} --imagined {params.imagined}"
         " --seed {wildcards.seed} --workers {threads} --out {output.transfer}"
-        " --config-json {params.config_json:q}"
+        " --config-json {params.config_json:q} --no-progress"
         " > {log} 2>&1"

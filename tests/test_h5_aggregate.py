@@ -1,0 +1,133 @@
+import hashlib
+import json
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+
+from daqd import h5
+from daqd.aggregate import TABLE1_ROWS, sample_efficiency, sample_efficiency_long, write_table1
+from daqd.experiment import write_run
+from daqd.qd.archive import ArchiveConfig
+from daqd.qd.discovery import Discovery, DiscoveryConfig
+from daqd.tasks import get_task
+from daqd.transfer import select_few_shot
+
+from fakes import FakeEvaluator
+
+
+def _digest(path):
+    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+
+
+def small_run(seed=0, budget=700, task="omni", algo="qd"):
+    run = Discovery(task=get_task(task), algo=algo, evaluate=FakeEvaluator(), archive_cfg=ArchiveConfig(l=0.05),
+                    cfg=DiscoveryConfig(), seed=seed, budget=budget, snapshot_at=(300,))
+    while not run.finished:
+        run.step()
+    return run
+
+
+def test_run_file_is_byte_identical_and_readable(tmp_path):
+    paths = []
+    for i in range(2):
+        run = small_run()
+        paths.append(write_run(tmp_path / f"run{i}.h5", run, {"task": "omni", "seed": 0}))
+    assert _digest(paths[0]) == _digest(paths[1])
+    data = h5.read_run(paths[0])
+    assert data.n_evals == 700 and data.snapshots == (300,)
+    np.testing.assert_array_equal(data.fitness, run.archive.fitness)
+    snap = h5.read_run(f"{paths[0]}:300")
+    assert snap.n_evals == 300 and len(snap.fitness) <= len(data.fitness)
+    assert data.outcome.shape == (len(data.fitness), 3)
+    with pytest.raises(h5.FormatError, match="no snapshot at 400"):
+        h5.read_run(paths[0], snapshot=400)
+
+
+def test_readers_reject_wrong_files(tmp_path):
+    text = tmp_path / "notes.h5"
+    text.write_text("not hdf5")
+    with pytest.raises(h5.FormatError, match="not an HDF5 file"):
+        h5.read_file(text)
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = 1
+    with pytest.raises(h5.FormatError, match="not a daqd file"):
+        h5.read_run(foreign)
+    other = h5.write_file(tmp_path / "t.h5", "daqd.transfer", {"x": np.zeros(2)})
+    with pytest.raises(h5.FormatError, match="expected 'daqd.run'"):
+        h5.read_run(other)
+    with h5py.File(other, "a") as f:
+        f.attrs["format_version"] = 99
+    with pytest.raises(h5.FormatError, match="version 99"):
+        h5.read_file(other)
+    with pytest.raises(FileNotFoundError):
+        h5.read_file(tmp_path / "missing.h5")
+
+
+def test_failed_write_keeps_the_previous_file(tmp_path):
+    path = h5.write_file(tmp_path / "a.h5", "daqd.run", {"x": np.arange(3)})
+    before = _digest(path)
+    with pytest.raises(TypeError):
+        h5.write_file(path, "daqd.run", {"x": np.array([object()])})
+    assert _digest(path) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["a.h5"]  # no temporary left behind
+
+
+def test_few_shot_takes_the_lowest_disagreement():
+    dis = np.array([0.5, 0.1, 0.9, 0.2, 0.05, 0.3])
+    ret = np.array([9.0, 1.0, 8.0, 3.0, 2.0, 7.0])
+    chosen, zero = select_few_shot(dis, ret, 3)
+    assert list(chosen) == [4, 1, 3]
+    assert zero == 3  # best imagined return among the three, not overall
+    chosen, zero = select_few_shot(dis, ret, 20)
+    assert len(chosen) == 6
+
+
+def _fake_transfer(path, seed, rows):
+    h5.write_file(path, "daqd.transfer", {"x": np.zeros(1)}, attrs={"imagined_size": 50, "summary": rows}, seed=seed)
+
+
+def test_table1_rows_columns_and_medians(tmp_path):
+    transfers, equiv, upper = [], [], []
+    for seed in range(3):
+        rows = {
+            "DA-QD": {"evaluations": 100 + seed, "best_return": 0.1 * seed, "mean_return": 0.05, "repertoire_size": 10 + seed},
+            "DA-QD (20-shot)": {"evaluations": 20, "best_return": 0.3, "mean_return": 0.1, "repertoire_size": None},
+            "DA-QD (0-shot)": {"evaluations": 1, "best_return": 0.2 + seed, "mean_return": None, "repertoire_size": None},
+        }
+        transfers.append(tmp_path / f"t{seed}.h5")
+        _fake_transfer(transfers[-1], seed, rows)
+        for lst, name, budget in ((equiv, "eq", 300), (upper, "up", 700)):
+            run = small_run(seed, budget, task="forward")
+            lst.append(write_run(tmp_path / f"{name}{seed}.h5", run, {}))
+    table = write_table1(transfers, equiv, upper, tmp_path / "table1.csv")
+    csv = pd.read_csv(tmp_path / "table1.csv")
+    assert list(csv.algorithm) == TABLE1_ROWS
+    assert list(csv.columns[:6]) == ["algorithm", "evaluations", "best_return", "mean_return", "repertoire_size", "n_seeds"]
+    assert {f"{c}_{q}" for c in ("evaluations", "best_return") for q in ("q25", "q75")} <= set(csv.columns)
+    row = csv.set_index("algorithm")
+    assert row.loc["DA-QD", "evaluations"] == 101 and row.loc["DA-QD", "best_return"] == pytest.approx(0.1)
+    assert row.loc["QD (Equivalent)", "evaluations"] == 300 and row.loc["QD (Upp. Baseline)", "evaluations"] == 700
+    assert np.isnan(row.loc["DA-QD (0-shot)", "mean_return"]) and np.isnan(row.loc["DA-QD (20-shot)", "repertoire_size"])
+    assert row.loc["DA-QD (0-shot)", "best_return"] == pytest.approx(1.2)
+    assert (csv.n_seeds == 3).all()
+    md = (tmp_path / "table1.md").read_text()
+    assert "2,705" in md and "| DA-QD (0-shot) |" in md
+    long = pd.read_csv(tmp_path / "table1_long.csv")
+    assert set(long.source) >= {str(p) for p in transfers}
+
+
+def test_sample_efficiency_is_a_step_function_over_seeds(tmp_path):
+    paths = [write_run(tmp_path / f"qd/seed{s}/run.h5", small_run(s, 900), {}) for s in range(3)]
+    long = sample_efficiency_long(paths)
+    table = sample_efficiency(long, points=9)
+    assert list(table.n_evals) == [100, 200, 300, 400, 500, 600, 700, 800, 900]
+    at = table.set_index("n_evals")
+    # at 200 evaluations every seed still holds its 100-evaluation archive
+    first = long[long.n_evals == 100].groupby("seed")["size"].first()
+    assert at.loc[200, "size_median"] == np.median(first)
+    final = long[long.n_evals == 900]["size"]
+    assert at.loc[900, "size_median"] == np.median(final)
+    assert (table.size_q25 <= table.size_median).all() and (table.size_median <= table.size_q75).all()

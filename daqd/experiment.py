@@ -158,7 +158,7 @@ def discover(
             before = run.n_evals
             row = run.step()
             if model_out is not None and run.n_evals in run.snapshot_at and run.n_evals != before:
-                model_snapshots[run.n_evals] = surrogate.model_state()
+                model_snapshots[run.n_evals] = surrogate.model.state()
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
@@ -209,18 +209,20 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
 
 
 def write_model(path, surrogate, config: dict, seed: int, snapshots: dict | None = None) -> Path:
-    """The dynamics-model file: weights, normaliser, architecture, training
-    history, and the model as it stood at each snapshot count."""
+    """The dynamics-model file: weights, normaliser, architecture, start state,
+    training history, and the model as it stood at each snapshot count."""
     summary = surrogate.summary()
-    arrays = {"model": surrogate.model_state()}
+    arrays = {
+        "model": surrogate.model.state(),
+        "start_state": np.asarray(surrogate.start_state, np.float64),
+        "training_history": surrogate.log.state(),
+    }
     if snapshots:
         arrays["snapshots"] = {f"eval_{k}": v for k, v in sorted(snapshots.items())}
     attrs = {
-        "architecture": summary.get("architecture", {}),
-        "transitions_seen": int(summary.get("transitions_seen", 0)),
+        "architecture": summary["architecture"],
+        "transitions_seen": int(summary["transitions_seen"]),
+        "trainings": int(summary["trainings"]),
         "task": config["task"],
     }
-    history = summary.get("holdout_history")
-    if history is not None:
-        arrays["training_history"] = {"holdout_loss": np.asarray(history, float)}
     return h5.write_file(path, "daqd.dynamics_model", arrays, attrs=attrs, config=config, seed=seed)

@@ -52,6 +52,7 @@ def _model(c: h5.H5Contents) -> dict:
     return {
         "architecture": h5.attr_json(c.attrs, "architecture", {}),
         "transitions_seen": int(c.attrs.get("transitions_seen", 0)),
+        "trainings": int(c.attrs.get("trainings", 0)),
         "holdout_loss": _history(c.data.get("training_history", {}).get("holdout_loss", [])),
         "snapshots": sorted(c.data.get("snapshots", {})),
     }

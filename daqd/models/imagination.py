@@ -86,18 +86,19 @@ def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None
     return Trajectory(states.numpy(), np.broadcast_to(actions, (E, *actions.shape)))
 
 
-def aggregate(trajectory: Trajectory, task, mode: str = "member0") -> tuple[np.ndarray, np.ndarray]:
-    """Descriptors (B, D) and fitness (B,) of an imagined batch.
-
-    ``member0`` scores member 0's trajectory (what the authors ran); ``mean`` scores
-    the members' mean trajectory.
-    """
+def aggregate_states(trajectory: Trajectory, mode: str = "member0") -> np.ndarray:
+    """The states (B, T+1, 48) an imagined batch is scored on: member 0's
+    trajectory (what the authors ran) or the members' mean trajectory."""
     if mode == "member0":
-        states = trajectory.states[0]
-    elif mode == "mean":
-        states = trajectory.states.mean(axis=0)
-    else:
-        raise ValueError(f"aggregate mode must be 'member0' or 'mean', got {mode!r}")
+        return trajectory.states[0]
+    if mode == "mean":
+        return trajectory.states.mean(axis=0)
+    raise ValueError(f"aggregate mode must be 'member0' or 'mean', got {mode!r}")
+
+
+def aggregate(trajectory: Trajectory, task, mode: str = "member0") -> tuple[np.ndarray, np.ndarray]:
+    """Descriptors (B, D) and fitness (B,) of an imagined batch (see :func:`aggregate_states`)."""
+    states = aggregate_states(trajectory, mode)
     return task.descriptor(states), task.fitness(states)
 
 

@@ -126,7 +126,9 @@ class _TrainingLog:
         return {
             "trainings": len(self.calls),
             "last_holdout_loss": self.last_loss,
-            "holdout_history": [c["holdout_loss"] for c in self.calls],
+            # flat, one entry per epoch of every call; epochs_per_training splits it
+            "holdout_history": [x for c in self.calls for x in c["holdout_loss"]],
+            "epochs_per_training": [c["epochs"] for c in self.calls],
             "steps_total": sum(c["steps"] for c in self.calls),
         }
 
@@ -188,6 +190,10 @@ class DynamicsSurrogate:
         self.evals_since_train = 0
         self.log.record(iteration, info, info["n_transitions"])
         return _info(info, info["n_transitions"])
+
+    def model_state(self) -> dict:
+        """The ensemble alone (weights, normaliser, config): what a model file holds."""
+        return self.model.state()
 
     def state(self) -> dict:
         return {
@@ -253,6 +259,9 @@ class DirectSurrogate:
         self.log.record(iteration, info, info["n_samples"])
         # n_transitions: the training examples, here archive members
         return _info(info, info["n_samples"])
+
+    def model_state(self) -> dict:
+        return self.model.state()
 
     def state(self) -> dict:
         return {

@@ -87,7 +87,8 @@ def _stream(seed, n, dim, kind):
         desc = 0.5 + 0.08 * rng.standard_normal((n, dim))
         fit = -np.abs(rng.normal(size=n))
     else:  # lattice: exact duplicates and equal distances, tied and zero fitness
-        desc = np.round(rng.random((n, dim)) * 8) / 8
+        q = 32 if dim == 2 else 8
+        desc = np.round(rng.random((n, dim)) * q) / q
         fit = rng.integers(-2, 3, size=n).astype(float)
     desc[rng.random(n) < 0.005] = np.nan
     return desc, fit
@@ -98,7 +99,7 @@ STREAMS = [
     (0, 3000, 2, "uniform", 0.05, 0.1, 15),
     (1, 4000, 2, "clustered", 0.015, 0.1, 15),
     (2, 2500, 6, "uniform", 0.35, 0.1, 15),
-    (3, 2000, 2, "lattice", 0.13, 0.1, 3),
+    (3, 2000, 2, "lattice", 0.07, 0.5, 3),
     (4, 2000, 6, "lattice", 0.3, 0.5, 5),
 ]
 

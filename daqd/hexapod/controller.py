@@ -81,7 +81,7 @@ def validate_params(params, *, batch: bool = True) -> np.ndarray:
     if (p < 0).any() or (p > 1).any():
         bad = np.argwhere((p < 0) | (p > 1))[0]
         raise ValueError(
-            f"controller parameters must lie in [0, 1]; row {bad[0]} column {bad[1]} is {p[tuple(bad)]!r}"
+            f"controller parameters must lie in [0, 1]; row {bad[0]} column {bad[1]} is {float(p[tuple(bad)])!r}"
         )
     return p
 

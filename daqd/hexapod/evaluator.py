@@ -15,8 +15,11 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import signal
+import time
 import traceback
 import weakref
+from multiprocessing.connection import wait
 
 import numpy as np
 
@@ -27,12 +30,13 @@ from daqd.trajectory import ACTION_DIM, STATE_DIM, Trajectory
 # One thread per worker: BLAS thread pools would only compete with the other
 # workers for the same cores (the per-step numpy work is tiny).
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
-_POLL_S = 0.05
 _STARTUP_TIMEOUT_S = 120.0
 _JOIN_TIMEOUT_S = 5.0
 
 
 def _worker_main(conn, config, removed_legs, perturbation):
+    # Ctrl-C reaches the whole process group; the parent handles it and stops us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         sim = HexapodSim(config, removed_legs, perturbation)
     except BaseException:
@@ -48,9 +52,10 @@ def _worker_main(conn, config, removed_legs, perturbation):
             if msg[0] == "close":
                 return
             try:
-                before = sim.step_seconds
+                step0, cpu0 = sim.step_seconds, time.process_time()
                 states, actions = zip(*(sim.episode(x) for x in msg[1]))
-                conn.send(("ok", np.stack(states), np.stack(actions), sim.step_seconds - before))
+                timing = (sim.step_seconds - step0, time.process_time() - cpu0)
+                conn.send(("ok", np.stack(states), np.stack(actions), *timing))
             except BaseException:
                 conn.send(("error", traceback.format_exc()))
 
@@ -70,10 +75,13 @@ def _single_threaded_env():
                 os.environ[k] = v
 
 
-def _shutdown(procs, conns):
+def _shutdown(procs, conns, graceful=True):
     for conn in conns:
         with contextlib.suppress(OSError, ValueError):
             conn.send(("close",))
+    for proc in procs:
+        if not graceful and proc.is_alive():
+            proc.kill()  # a busy worker would only read "close" after its chunk
     for proc in procs:
         proc.join(_JOIN_TIMEOUT_S)
         if proc.is_alive():
@@ -86,8 +94,9 @@ def _shutdown(procs, conns):
 class Evaluator:
     """Evaluate controllers in ``workers`` simulator processes (0: in-process).
 
-    ``step_seconds`` accumulates the time the workers spent inside
-    ``stepSimulation`` (summed over workers), for the benchmark's ceiling.
+    ``step_seconds`` accumulates the wall time the workers spent inside
+    ``stepSimulation`` and ``cpu_seconds`` the CPU time they spent evaluating
+    (both summed over workers), for the benchmark.
     """
 
     def __init__(
@@ -102,6 +111,7 @@ class Evaluator:
         self.workers = int(workers)
         self.config = config
         self.step_seconds = 0.0
+        self.cpu_seconds = 0.0
         self._sim = None
         self._procs, self._conns = [], []
         self._closed = False
@@ -129,7 +139,7 @@ class Evaluator:
                 self._procs.append(proc)
                 self._conns.append(parent)
         try:
-            starts = [self._receive(i, "ready", _STARTUP_TIMEOUT_S)[0] for i in range(self.workers)]
+            starts = [reply[0] for reply in self._gather(range(self.workers), "ready", _STARTUP_TIMEOUT_S)]
         except BaseException:
             self.close()
             raise
@@ -142,20 +152,34 @@ class Evaluator:
 
     def _fail(self, i: int, what: str):
         proc = self._procs[i]
-        self.close()
+        self._closed = True
+        self._finalizer.detach()
+        _shutdown(self._procs, self._conns, graceful=False)
         raise RuntimeError(f"simulator worker {i} ({proc.name}, pid {proc.pid}) {what}")
 
-    def _receive(self, i: int, expected: str, timeout: float | None = None):
-        conn, proc = self._conns[i], self._procs[i]
-        waited = 0.0
-        while not conn.poll(_POLL_S):
-            if not proc.is_alive():
-                self._fail(i, f"died (exit code {proc.exitcode})")
-            waited += _POLL_S
-            if timeout is not None and waited > timeout:
-                self._fail(i, f"did not answer within {timeout:.0f} s")
+    def _gather(self, workers, expected: str, timeout: float | None = None) -> list:
+        """One reply from each of ``workers``, in order. Waits on every pipe and
+        process sentinel at once, so a dead worker is reported as soon as it
+        dies, not after the others finish."""
+        replies, pending = {}, list(workers)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while pending:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            ready = wait([self._conns[i] for i in pending] + [self._procs[i].sentinel for i in pending], remaining)
+            if not ready:
+                self._fail(pending[0], f"did not answer within {timeout:.0f} s")
+            for i in list(pending):
+                if self._conns[i] in ready:
+                    replies[i] = self._read(i, expected)
+                    pending.remove(i)
+                elif self._procs[i].sentinel in ready:
+                    self._fail(i, f"died (exit code {self._procs[i].exitcode})")
+        return [replies[i] for i in workers]
+
+    def _read(self, i: int, expected: str):
+        proc = self._procs[i]
         try:
-            msg = conn.recv()
+            msg = self._conns[i].recv()
         except (EOFError, OSError):
             proc.join(_JOIN_TIMEOUT_S)
             self._fail(i, f"died (exit code {proc.exitcode})")
@@ -171,9 +195,10 @@ class Evaluator:
         if self._closed:
             raise RuntimeError("this Evaluator is closed")
         if self._sim is not None:
-            before = self._sim.step_seconds
+            step0, cpu0 = self._sim.step_seconds, time.process_time()
             episodes = [self._sim.episode(x) for x in params]
-            self.step_seconds += self._sim.step_seconds - before
+            self.step_seconds += self._sim.step_seconds - step0
+            self.cpu_seconds += time.process_time() - cpu0
             return self._trajectory([np.stack(e) for e in zip(*episodes)] if episodes else [])
         chunks = np.array_split(params, self.workers)
         busy = [i for i, c in enumerate(chunks) if len(c)]
@@ -184,8 +209,9 @@ class Evaluator:
                 self._conns[i].send(("eval", chunks[i]))
             except OSError:
                 self._fail(i, "died (its pipe is broken)")
-        parts = [self._receive(i, "ok") for i in busy]
+        parts = self._gather(busy, "ok")
         self.step_seconds += sum(part[2] for part in parts)
+        self.cpu_seconds += sum(part[3] for part in parts)
         return self._trajectory([np.concatenate([part[k] for part in parts]) for k in (0, 1)] if parts else [])
 
     def _trajectory(self, arrays) -> Trajectory:

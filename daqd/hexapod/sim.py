@@ -13,10 +13,11 @@ Joints of removed legs read 0.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -26,7 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from daqd.config import require
 from daqd.hexapod import controller, robot
-from daqd.trajectory import STATE_DIM, T
+from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, ROTVEC, STATE_DIM, T, Q
 
 # The servo's proportional gain divides by pi (the authors' "1/(pi*dt)").
 SERVO_GAIN_DT = math.pi
@@ -37,7 +38,7 @@ OBSTACLE_HEIGHT = 0.2
 @dataclass(frozen=True)
 class SimConfig:
     #: physics step (s); chosen by :func:`step_study` (notes/hexapod.md)
-    physics_step: float = 0.0025
+    physics_step: float = 0.005
     #: control period (s): the authors' 100 Hz
     control_dt: float = 0.01
     #: time standing with all targets 0 after the drop, before the snapshot
@@ -45,9 +46,9 @@ class SimConfig:
     #: base height (m) the robot is dropped from, as RobotDART's free_from_world
     drop_height: float = 0.15
     episode_steps: int = T
-    #: lateral friction of the floor and of every robot link (Bullet multiplies
-    #: the two, so the contact coefficient is friction**2 = 1 by default; the
-    #: authors left DART's default of 1 as well)
+    #: robot-floor Coulomb coefficient (the authors left DART's default, 1).
+    #: Bullet multiplies the two bodies' coefficients; the robot's are 1, so
+    #: this is the floor's.
     friction: float = 1.0
     #: sequential-impulse iterations per physics step (pybullet default 50)
     solver_iterations: int = 50
@@ -166,8 +167,6 @@ class HexapodSim:
         )
         plane = self._call(p.createCollisionShape, p.GEOM_PLANE)
         self._plane = self._call(p.createMultiBody, 0, plane)
-        # Bullet multiplies the two bodies' coefficients: scaling the floor alone
-        # scales every robot-floor contact.
         self._call(p.changeDynamics, self._plane, -1, lateralFriction=cfg.friction * pert.friction_scale)
         self._obstacles = tuple(self._add_obstacle(*o) for o in obstacles)
 
@@ -192,7 +191,7 @@ class HexapodSim:
         return self._call(p.createMultiBody, 0, shape, basePosition=[float(x), float(y), OBSTACLE_HEIGHT / 2])
 
     def _set_link_dynamics(self, link: int):
-        cfg, pert = self.config, self.perturbation
+        pert = self.perturbation
         info = self._call(p.getDynamicsInfo, self._robot, link)
         mass, inertia = info[0], info[2]
         # DART has no link damping; pybullet defaults to 0.04.
@@ -202,7 +201,7 @@ class HexapodSim:
             link,
             mass=mass * pert.mass_scale,
             localInertiaDiagonal=[i * pert.mass_scale for i in inertia],
-            lateralFriction=cfg.friction,
+            lateralFriction=1.0,  # the floor carries SimConfig.friction
             linearDamping=0.0,
             angularDamping=0.0,
             jointDamping=0.0,
@@ -279,11 +278,12 @@ class HexapodSim:
                 self._command(targets[k], q[k])
                 self._step(on_substep)
         states = np.zeros((n_states, STATE_DIM))
-        states[:, 0:3] = Rotation.from_quat(quat).as_rotvec()
-        states[:, 3:6] = pos - origin
-        states[:, 24:30] = vel
-        states[:, 6 + self._slots] = q
-        states[:, 30 + self._slots] = qd
+        # one vectorised conversion per episode, not one per step
+        states[:, ROTVEC] = Rotation.from_quat(quat).as_rotvec()
+        states[:, POS] = pos - origin
+        states[:, ANG_VEL.start : LIN_VEL.stop] = vel
+        states[:, Q.start + self._slots] = q
+        states[:, QDOT.start + self._slots] = qd
         return states
 
     def _rollout(self, params, origin, on_substep=None):
@@ -297,6 +297,11 @@ class HexapodSim:
         params = controller.validate_params(params, batch=False)[0]
         self._call(p.restoreState, self._snapshot)
         return self._rollout(params, self._settled_pos)
+
+    @property
+    def active_slots(self) -> np.ndarray:
+        """State/action joint slots (0..17) of the joints this robot has."""
+        return self._slots.copy()
 
     def start_state(self) -> np.ndarray:
         """State 0 of every episode: the settled robot."""
@@ -352,11 +357,10 @@ class HexapodSim:
     # -- lifetime -----------------------------------------------------------
 
     def close(self):
-        if self._client is not None and self._client >= 0:
-            try:
+        """Disconnect the world (idempotent)."""
+        if getattr(self, "_client", None) is not None:
+            with contextlib.suppress(p.error):
                 p.disconnect(physicsClientId=self._client)
-            except p.error:
-                pass
         self._client = None
 
     def __enter__(self):
@@ -366,36 +370,43 @@ class HexapodSim:
         self.close()
 
     def __del__(self):
-        if getattr(self, "_client", None) is not None:
+        # at interpreter exit pybullet may already be torn down
+        with contextlib.suppress(Exception):
             self.close()
 
 
-def step_study(steps=(0.001, 0.002, 0.0025, 0.004, 0.005), n: int = 50, seed: int = 0, config: SimConfig = SimConfig()):
+def step_study(
+    steps=(0.001, 0.002, 0.0025, 0.005),
+    n: int = 50,
+    seed: int = 0,
+    solver_iterations=(50,),
+    reference: SimConfig = SimConfig(physics_step=0.001),
+):
     """Final (x, y, yaw) of ``n`` uniform random controllers at each physics
-    step, compared with the first (reference) step; one dict per step with
-    median / 90th-percentile absolute deviations and the time per episode."""
-    from dataclasses import replace
-
+    step x solver-iteration count, against the ``reference`` world; one dict
+    per variant with median / 90th-percentile absolute deviations and the
+    wall time per episode. (Steps must divide the 10 ms control period.)"""
     params = np.random.default_rng(seed).uniform(size=(n, controller.N_PARAMS))
-    outcomes, seconds = {}, {}
-    for dt in steps:
-        with HexapodSim(replace(config, physics_step=dt)) as sim:
-            t0 = time.perf_counter()
-            finals = np.array([sim.episode(x)[0][-1] for x in params])
-            seconds[dt] = (time.perf_counter() - t0) / n
-        outcomes[dt] = np.stack([finals[:, 3], finals[:, 4], _yaw_of_rotvec(finals[:, 0:3])], -1)
-    ref = outcomes[steps[0]]
+    ref, _ = _final_poses(reference, params)
     rows = []
-    for dt in steps:
-        dev = np.abs(outcomes[dt] - ref)
-        dev[:, 2] = np.abs((outcomes[dt][:, 2] - ref[:, 2] + np.pi) % (2 * np.pi) - np.pi)
-        row = {"physics_step": dt, "s_per_episode": seconds[dt]}
-        for j, name in enumerate(("x", "y", "yaw")):
-            row[f"{name}_median"] = float(np.median(dev[:, j]))
-            row[f"{name}_p90"] = float(np.percentile(dev[:, j], 90))
-        rows.append(row)
+    for iterations in solver_iterations:
+        for dt in steps:
+            out, seconds = _final_poses(replace(reference, physics_step=dt, solver_iterations=iterations), params)
+            dev = np.abs(out - ref)
+            dev[:, 2] = np.abs((out[:, 2] - ref[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+            row = {"physics_step": dt, "solver_iterations": iterations, "s_per_episode": seconds}
+            for j, name in enumerate(("x", "y", "yaw")):
+                row[f"{name}_median"] = float(np.median(dev[:, j]))
+                row[f"{name}_p90"] = float(np.percentile(dev[:, j], 90))
+            rows.append(row)
     return rows
 
 
-def _yaw_of_rotvec(rotvec) -> np.ndarray:
-    return np.array([heading(q) for q in Rotation.from_rotvec(rotvec).as_quat()])
+def _final_poses(config: SimConfig, params) -> tuple[np.ndarray, float]:
+    """Final (x, y, yaw) of each controller, and wall seconds per episode."""
+    with HexapodSim(config) as sim:
+        t0 = time.perf_counter()
+        finals = np.array([sim.episode(x)[0][-1] for x in params])
+        seconds = (time.perf_counter() - t0) / len(params)
+    yaw = [heading(q) for q in Rotation.from_rotvec(finals[:, 0:3]).as_quat()]
+    return np.stack([finals[:, 3], finals[:, 4], yaw], -1), seconds

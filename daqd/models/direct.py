@@ -117,7 +117,7 @@ class DirectModel:
             with torch.no_grad():
                 loss = F.mse_loss(self.net(x_test), y_test).item()
             history.append(loss)
-            if epochs == 0 or (best - loss) / abs(best) > cfg.min_improvement:
+            if epochs == 0 or best - loss > cfg.min_improvement * abs(best):
                 best, stale = loss, 0
             else:
                 stale += 1

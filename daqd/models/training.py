@@ -82,9 +82,19 @@ def gaussian_nll(mean: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor)
     return ((mean - target).square() * torch.exp(-2.0 * logstd) + 2.0 * logstd).sum(-1).mean(-1)
 
 
-def train_step(model: ProbabilisticEnsemble, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor) -> float:
-    """One Adam step on standardised inputs x (E, B, 66) and targets y (E, B, 48)."""
-    loss = gaussian_nll(*model(x), y).mean()
+def train_step(
+    model: ProbabilisticEnsemble,
+    optimizer: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    pool: torch.Tensor,
+    batch_size: int,
+    rng: np.random.Generator,
+) -> float:
+    """One Adam step on standardised x (N, 66), y (N, 48): every member draws its
+    own ``batch_size`` rows of ``pool`` uniformly with replacement (the bootstrap)."""
+    rows = pool[torch.from_numpy(rng.integers(len(pool), size=(model.members, batch_size)))]
+    loss = gaussian_nll(*model(x[rows]), y[rows]).mean()
     optimizer.zero_grad()
     loss.backward()
     optimizer.step()
@@ -127,23 +137,19 @@ def train(
     history: list[float] = []
     best = math.inf
     stale = epochs = steps = 0
-    model.train()
     while stale < config.patience and steps < config.max_steps:
         for _ in range(min(steps_per_epoch, config.max_steps - steps)):
-            # every member gets its own bootstrap indices (with replacement)
-            rows = train_rows[torch.from_numpy(rng.integers(n_train, size=(E, config.batch_size)))]
-            train_step(model, optimizer, x[rows], y[rows])
+            train_step(model, optimizer, x, y, train_rows, config.batch_size, rng)
             steps += 1
         with torch.no_grad():
             member_losses = gaussian_nll(*model(x_test), y_test)
         loss = member_losses.mean().item()
         history.append(loss)
-        if epochs == 0 or (best - loss) / abs(best) > config.min_improvement:
+        if epochs == 0 or best - loss > config.min_improvement * abs(best):
             best, stale = loss, 0
         else:
             stale += 1
         epochs += 1
-    model.eval()
     return {
         "epochs": epochs,
         "steps": steps,

@@ -54,6 +54,16 @@ def outcome_to_prior(outcome) -> np.ndarray:
     return np.stack([o[:, 0], o[:, 1], np.cos(o[:, 2]), np.sin(o[:, 2])], axis=1)
 
 
+def relative_outcome(before, after) -> np.ndarray:
+    """GP target (dx, dy, cos dθ, sin dθ) of world pose ``after`` in the robot
+    frame of world pose ``before`` (each (x, y, yaw))."""
+    x0, y0, th0 = before
+    x1, y1, th1 = after
+    c, s = np.cos(th0), np.sin(th0)
+    dx, dy, dth = x1 - x0, y1 - y0, th1 - th0
+    return np.array([c * dx + s * dy, -s * dx + c * dy, np.cos(dth), np.sin(dth)])
+
+
 class RepertoireGP:
     """Exact GP over a fixed set of M repertoire descriptors.
 

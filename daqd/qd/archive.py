@@ -102,17 +102,19 @@ def _knn(desc, keys, order, size, b, exclude, k, best_sq, best_row):
     m = 0
     hi = np.searchsorted(keys[:size], b[0])
     lo = hi - 1
-    while True:
+    while lo >= 0 or hi < size:
+        # the first coordinate's term of the squared distance, exactly as
+        # _sq_dist computes it, on each side of the query
         t_lo = (keys[lo] - b[0]) * (keys[lo] - b[0]) if lo >= 0 else np.inf
         t_hi = (keys[hi] - b[0]) * (keys[hi] - b[0]) if hi < size else np.inf
-        if t_lo <= t_hi:
+        if hi >= size or (lo >= 0 and t_lo <= t_hi):
             t, p = t_lo, lo
             lo -= 1
         else:
             t, p = t_hi, hi
             hi += 1
-        if t == np.inf or (m == k and t > best_sq[k - 1]):
-            return m
+        if m == k and t > best_sq[k - 1]:
+            break
         row = order[p]
         if row == exclude:
             continue
@@ -130,6 +132,7 @@ def _knn(desc, keys, order, size, b, exclude, k, best_sq, best_row):
             j -= 1
         best_sq[j] = v
         best_row[j] = row
+    return m
 
 
 @njit(cache=True)
@@ -154,8 +157,8 @@ def _dominates(f_c, f_n, nov_c, nov_n, eps):
 
 @njit(cache=True)
 def _sift(keys, order, where, size, p):
-    """Restore the key order after ``keys[p]`` changed, by adjacent swaps
-    (a replacement moves a key by less than l, so this is short)."""
+    """Restore the key order after ``keys[p]`` changed, by adjacent swaps:
+    a replacement moves its key by at most l, so only appends travel far."""
     while True:
         if p > 0 and keys[p - 1] > keys[p]:
             q = p - 1
@@ -184,9 +187,8 @@ def _insert(desc, fit, keys, order, where, size, cand_desc, cand_fit, valid, l, 
         if not valid[c]:
             continue
         b = cand_desc[c]
-        m = 0
         if size > 0:
-            m = _knn(desc, keys, order, size, b, -1, 2, best_sq, best_row)
+            _knn(desc, keys, order, size, b, -1, 2, best_sq, best_row)
         if size == 0 or math.sqrt(best_sq[0]) > l:
             row = size
             keys[size] = b[0]
@@ -195,7 +197,7 @@ def _insert(desc, fit, keys, order, where, size, cand_desc, cand_fit, valid, l, 
             size += 1
             _sift(keys, order, where, size, size - 1)
             statuses[c] = 1
-        elif m < 2 or math.sqrt(best_sq[1]) < crowded:
+        elif size == 1 or math.sqrt(best_sq[1]) < crowded:
             continue
         else:
             row = best_row[0]

@@ -5,6 +5,11 @@
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 workers: 32          # the authors' 32-core jobs; on SLURM the profile's set-threads wins
 
+sim:                 # 1 s settle, then 3 s at 100 Hz (300 control steps)
+  control_dt: 0.01
+  settle_s: 1.0
+  episode_steps: 300
+
 tasks:
   omni:
     archive: {l: 0.015, eps: 0.1, k: 15}
@@ -20,18 +25,32 @@ discovery:
   min_imagined_additions: 100
   aggregate: member0
 
-ensemble:
+ensemble:            # probabilistic ensemble, mean + log-std of the state change
   members: 4
   hidden: [500, 500]
-training:
+  logstd_min: -1.0
+  logstd_max: 1.0
+  weight_decay: [2.5e-5, 5.0e-5, 7.5e-5]
+training:            # Gaussian NLL, Adam, holdout early stopping, warm start
   lr: 0.001
   batch_size: 512
+  holdout_fraction: 0.1
+  holdout_max: 8092
+  patience: 5
+  min_improvement: 0.01
   max_steps: 100000
   train_every_iterations: 40
   train_every_evals: 500
-direct:
+direct:              # M-QD: 36 -> 64 -> (descriptor, fitness), trained on the archive
   hidden: 64
   lr: 0.001
+  batch_size: 32
+  holdout_fraction: 0.2
+  patience: 2
+  min_improvement: 0.01
+  max_steps: 10000
+  train_every_iterations: 40
+  train_every_evals: 500
 
 sample_efficiency:   # Fig. 3
   algorithms: [random, qd, mqd, daqd]
@@ -53,6 +72,18 @@ navigation:          # Fig. 5
   qd_snapshot: 50000
   damages: [none, 1]
   worlds: [sim, reality-gap]
-  trial:
+  trial:              # RTE with the official hexapod settings
     max_actions: 100
-    mcts: {trees: 4, iterations: 5000}
+    zero_posture_s: 1.0    # 3 s skill + 1 s zero posture
+    robot_radius: 0.125
+    gp: {signal_var: 0.5, length_scale: 0.04, noise_var: 0.01}   # 0.12 m of a 3 m descriptor range
+    mcts:
+      trees: 4
+      iterations: 5000
+      c: 150.0
+      action_widening: 0.5
+      outcome_widening: 0.6
+      gamma: 0.9
+      rollout_depth: 20
+      goal_reward: 100.0
+      collision_reward: -1000.0

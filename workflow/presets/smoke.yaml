@@ -5,6 +5,8 @@
 seeds: [0]
 workers: 2
 
+discovery:
+  max_imagined_generations: 2   # a barely trained model rarely finds 100 additions
 ensemble:
   members: 4
   hidden: [32, 32]

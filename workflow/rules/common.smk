@@ -187,11 +187,13 @@ def forward_inputs(wildcards):
     return {}
 
 
-def forward_budget_args(wildcards, input):
+def forward_budget_args(wildcards):
+    # (from wildcards, not `input`: Snakemake does not record params that take `input`,
+    # so a budget change would not rerun the job)
     if wildcards.baseline == "qd_upper":
         return f"--budget {CONTINUAL['qd_upper']}"
     if CONTINUAL["qd_equivalent"] == "imagined":
-        return f"--budget-from {input.transfer}"
+        return f"--budget-from {transfer_file(wildcards.seed)}"
     return f"--budget {CONTINUAL['qd_equivalent']}"
 
 

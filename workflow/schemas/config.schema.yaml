@@ -108,17 +108,44 @@ $defs:
       train_every_evals: {$ref: "#/$defs/pos_int"}
 
   navigation_trial:
-    description: NavigationConfig of daqd.navigation (its `sim` is the top-level `sim`).
+    description: >-
+      NavigationConfig of daqd.navigation.rte, without damage and world (the workflow's
+      navigation.damages / navigation.worlds, one job each) and sim (the top-level sim).
     type: object
     additionalProperties: false
     properties:
+      maze: {type: string, minLength: 1, description: a shipped map name (default, open) or a map file}
       max_actions: {$ref: "#/$defs/pos_int"}
-      mcts:
+      zero_posture_s: {$ref: "#/$defs/nonneg_number", description: zero-controller time after each skill (s)}
+      robot_radius: {$ref: "#/$defs/pos_number", description: the planner's robot disc (m)}
+      failure_on: {enum: [contact, geometry]}
+      gp:
+        description: GPConfig of daqd.navigation.gp
         type: object
         additionalProperties: false
         properties:
-          trees: {$ref: "#/$defs/pos_int"}
-          iterations: {$ref: "#/$defs/pos_int"}
+          signal_var: {$ref: "#/$defs/pos_number"}
+          length_scale: {$ref: "#/$defs/pos_number"}
+          noise_var: {$ref: "#/$defs/pos_number"}
+      mcts:
+        description: MCTSConfig of daqd.navigation.mcts
+        type: object
+        additionalProperties: false
+        properties:
+          iterations: {type: integer, minimum: 2, description: per tree}
+          trees: {$ref: "#/$defs/pos_int", description: root-parallel trees}
+          c: {$ref: "#/$defs/nonneg_number", description: UCT exploration constant}
+          action_widening: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          outcome_widening: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          gamma: {type: number, exclusiveMinimum: 0, maximum: 1}
+          rollout_depth: {$ref: "#/$defs/nonneg_int"}
+          heuristic_samples: {$ref: "#/$defs/pos_int"}
+          merge_distance: {$ref: "#/$defs/nonneg_number"}
+          merge_angle: {$ref: "#/$defs/nonneg_number"}
+          goal_reward: {type: number}
+          collision_reward: {type: number}
+          max_displacement: {$ref: "#/$defs/pos_number", description: clip of sampled dx, dy (m)}
+          noise: {enum: [std, var]}
 
 properties:
   seeds:

@@ -1,0 +1,1 @@
+"""Benchmarks behind `daqd bench ... --json`: each module has ``run(...) -> dict``."""

@@ -21,21 +21,23 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def _stage_config(args) -> dict:
+    from daqd.config import ConfigError
+
     data = {}
     if getattr(args, "config", None):
         import yaml
 
         path = Path(args.config)
         if not path.exists():
-            raise SystemExit(f"daqd: --config {path}: no such file")
+            raise ConfigError(f"--config {path}: no such file")
         data = yaml.safe_load(path.read_text()) or {}
     if getattr(args, "config_json", None):
         try:
             data = {**data, **json.loads(args.config_json)}
         except json.JSONDecodeError as e:
-            raise SystemExit(f"daqd: --config-json is not valid JSON: {e}")
+            raise ConfigError(f"--config-json is not valid JSON: {e}") from None
     if not isinstance(data, dict):
-        raise SystemExit("daqd: the stage config must be a mapping")
+        raise ConfigError("the stage config must be a mapping")
     return data
 
 

@@ -10,12 +10,13 @@ the pose before the action, update the GP. A trial ends at the goal (within
 Departures from RTE (rte.md §1.3, §4):
 
 * one goal per trial (the paper's maze task), not a chain of 50 random targets;
-* a collision is, by default, a physical contact between the robot and an
-  obstacle in the simulator (``failure_on="contact"``); RTE's criterion (the
-  measured centre within obstacle + robot radius of an obstacle centre) is
-  ``failure_on="geometry"``; both counts are recorded either way. The planner's
-  robot disc stays RTE's 0.125 m, smaller than the hexapod's ~0.27 m leg span,
-  so contacts happen before the planner sees a collision;
+* a collision is, by default, RTE's criterion: the measured centre within
+  obstacle + robot radius of an obstacle centre (``failure_on="geometry"``).
+  ``failure_on="contact"`` instead fails on any physical contact between robot
+  and obstacle in the simulator; both counts are recorded either way. The
+  planner's robot disc stays RTE's 0.125 m, smaller than the hexapod's ~0.27 m
+  leg span, so a leg can brush a post that the planner's geometry clears
+  (the default keeps RTE's semantics; contacts are reported, not fatal);
 * a goal reached on the last allowed action is a success (RTE counts it a failure).
 """
 
@@ -50,7 +51,7 @@ class NavigationConfig:
     world: Literal["sim", "reality-gap"] = "sim"
     #: the planner's robot disc (RTE: 0.125 m)
     robot_radius: float = ROBOT_RADIUS
-    failure_on: Literal["contact", "geometry"] = "contact"
+    failure_on: Literal["contact", "geometry"] = "geometry"
     gp: GPConfig = field(default_factory=GPConfig)
     mcts: MCTSConfig = field(default_factory=MCTSConfig)
     sim: SimConfig = field(default_factory=SimConfig)

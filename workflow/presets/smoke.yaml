@@ -17,17 +17,17 @@ direct:
 
 sample_efficiency:
   budget:
-    random: 300
-    qd: 400          # > daqd, so that QD@B is a real snapshot of this run
-    mqd: 300
-    daqd: 300
+    random: 200
+    qd: 300          # > daqd, so that QD@B is a real snapshot of this run
+    mqd: 200
+    daqd: 200
   repertoire_figure: {algorithm: daqd, seed: 0}
 
 continual:
   imagined: 1000
   few_shot: 5
   qd_equivalent: imagined
-  qd_upper: 300
+  qd_upper: 200
 
 navigation:
   qd_snapshot: null

@@ -24,7 +24,7 @@ QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET["daqd"])
 
 def _check_config():
     """Cross-field checks the JSON schema cannot express."""
-    if QD_SNAPSHOT > BUDGET["qd"]:
+    if "qd" in NAV_REPERTOIRES and QD_SNAPSHOT > BUDGET["qd"]:
         raise WorkflowError(
             f"navigation.qd_snapshot (QD@B, B = {QD_SNAPSHOT}) exceeds "
             f"sample_efficiency.budget.qd = {BUDGET['qd']}: QD@B is a snapshot of that run"

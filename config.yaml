@@ -7,6 +7,11 @@
 # (not with --config for nested keys: Snakemake parses those as strings).
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
+# Budgets are sized for `snakemake -c2 results/table1.csv` in well under an hour on a
+# 2-core laptop (estimate from `daqd bench`: ~10 simulator evaluations/s per worker,
+# ~180 imagined rollouts/s and ~26 training steps/s for the [500, 500] ensemble):
+# per seed ~4 min DA-QD, ~1 min transfer, ~4 min QD (Upp. Baseline), <1 min QD (Equivalent).
+
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]
 
@@ -40,7 +45,7 @@ ensemble:
 training:
   lr: 0.001
   batch_size: 512
-  max_steps: 100000
+  max_steps: 2000      # cap on gradient steps per training call (paper 10^5; ~26 steps/s on 2 cores)
   train_every_iterations: 40
   train_every_evals: 500
 
@@ -53,18 +58,18 @@ direct:
 sample_efficiency:
   algorithms: [random, qd, mqd, daqd]
   budget:
-    random: 20000
-    qd: 20000          # also the QD@upper repertoire of the navigation experiment
+    random: 10000
+    qd: 10000          # also the QD@upper repertoire of the navigation experiment
     mqd: 5000
-    daqd: 3000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+    daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
 
 # Table I (paper V-C): the DA-QD omni model reused on the forward task.
 continual:
-  imagined: 20000      # imagined rollouts of QD in imagination
+  imagined: 5000       # imagined rollouts of QD in imagination
   few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
   qd_equivalent: imagined   # budget of QD (Equivalent): `imagined` = the imagined repertoire size, or an integer
-  qd_upper: 20000      # budget of QD (Upp. Baseline)
+  qd_upper: 5000       # budget of QD (Upp. Baseline) = the imagined rollouts, as in the paper
 
 # Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
 navigation:

@@ -10,14 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 from pathlib import Path
-
-# libgomp's default spin-waiting makes 2 torch threads up to 10x slower than one
-# when another process holds a core (a simulator worker, another rule); passive
-# waiting costs nothing when the cores are free. Must precede the torch import.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def _stage_config(args) -> dict:

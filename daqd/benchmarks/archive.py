@@ -61,7 +61,7 @@ def _sim_evals_per_s(evals_per_s, sim_evals: int, workers: int, rng) -> tuple[fl
 
 
 def run(seed: int = 0, evals_per_s: float | None = None, size: int = 5000, batch_size: int = 200,
-        repeats: int = 50, sim_evals: int = 200, workers: int = 2) -> dict:
+        repeats: int = 50, sim_evals: int = 40, workers: int = 2) -> dict:
     rng = np.random.default_rng(seed)
     cfg = ArchiveConfig()
 

@@ -7,10 +7,11 @@
 # (not with --config for nested keys: Snakemake parses those as strings).
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
-# Budgets are sized for `snakemake -c2 results/table1.csv` in well under an hour on a
-# 2-core laptop (estimate from `daqd bench`: ~10 simulator evaluations/s per worker,
-# ~180 imagined rollouts/s and ~26 training steps/s for the [500, 500] ensemble):
-# per seed ~4 min DA-QD, ~1 min transfer, ~4 min QD (Upp. Baseline), <1 min QD (Equivalent).
+# Budgets are sized for `snakemake -c2 results/table1.csv` in under an hour on a 2-core
+# machine (`daqd bench`: ~10 simulator evaluations/s per worker, ~180 imagined rollouts/s
+# and ~26 training steps/s for the [500, 500] ensemble). Measured for one seed with one core
+# partly busy elsewhere: DA-QD 4.7 min, transfer 1 min, QD (Upp. Baseline) 8.6 min,
+# QD (Equivalent) 0.5 min, 15 min in all; about half of that on two free cores.
 
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]
@@ -36,6 +37,7 @@ discovery:
   iso_sigma: 0.01
   line_sigma: 0.2
   min_imagined_additions: 100 # DA-QD: imagined additions before the real evaluations
+  max_imagined_generations: 100  # ... or this many imagined generations (the authors: no cap)
   aggregate: member0          # imagined descriptor/fitness: member0 (authors) or mean
 
 # DA-QD dynamics model: probabilistic ensemble and its training schedule.

@@ -164,7 +164,7 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
 # --- navigation -------------------------------------------------------------------
 
 NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "actions", "collisions",
-                      "final_distance", "planning_s_per_action", "source"]
+                      "final_distance", "source"]
 
 
 def navigation(trials) -> pd.DataFrame:

@@ -61,16 +61,22 @@ class DiscoverStage:
         }
 
 
+MODEL_SECTIONS = {"daqd": ("ensemble", "training"), "mqd": ("direct",)}
+
+
 def resolved_config(task: str, algo: str, budget: int, seed: int, snapshots, stage: DiscoverStage) -> dict:
     """The complete configuration recorded in the run file (defaults filled in)."""
     typed = stage.typed(task)
+    # only the sections this algorithm reads, so that a run file never records
+    # (possibly stale) defaults of a model it did not use
+    used = {"sim", "archive", "discovery"} | set(MODEL_SECTIONS.get(algo, ()))
     return {
         "task": task,
         "algo": algo,
         "budget": int(budget),
         "seed": int(seed),
         "snapshots": sorted(int(s) for s in snapshots),
-        **{k: dataclasses.asdict(v) for k, v in typed.items()},
+        **{k: dataclasses.asdict(v) for k, v in typed.items() if k in used},
     }
 
 

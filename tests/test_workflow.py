@@ -522,12 +522,6 @@ def test_cluster_generic_executor_runs_the_same_snakefile(smoke):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="navigation trial files store wall-clock planning time (/planning_s, "
-           "summary.planning_s_per_action), so a rerun is not byte-identical (DESIGN: timings "
-           "go to logs). Remove this marker once fixed.",
-)
 def test_smoke_rerun_is_byte_identical_and_stops_the_cascade(smoke):
     """The trials forced again above come out byte for byte the same (files are pure
     functions of code, config and seed), so nothing downstream is out of date."""

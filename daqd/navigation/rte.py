@@ -22,6 +22,7 @@ Departures from RTE (rte.md §1.3, §4):
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -37,6 +38,9 @@ from daqd.navigation.mcts import MCTSConfig, Planner
 
 TRIAL_FORMAT = "daqd.navigation_trial"
 N_LEGS = 6
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,9 @@ class TrialResult:
     measured_poses: np.ndarray  # (n+1, 3) what the robot planned from
     skills: np.ndarray  # (n,) chosen repertoire indices
     outcomes: np.ndarray  # (n, 4) observed (dx, dy, cos, sin) given to the GP
-    planning_s: np.ndarray  # (n,) wall time of each planning call
+    # (n,) wall time of each planning call: logged, never written to the trial
+    # file, which must be a pure function of code, config and seed
+    planning_s: np.ndarray
     plan_values: np.ndarray  # (n,) mean root value of each chosen skill
     contact: np.ndarray  # (n,) bool
 
@@ -102,7 +108,6 @@ class TrialResult:
             "contacts": int(self.contacts),
             "geometric_collisions": int(self.geometric_collisions),
             "final_distance": float(self.final_distance),
-            "planning_s_per_action": float(self.planning_s.mean()) if len(self.planning_s) else 0.0,
         }
 
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -111,7 +116,6 @@ class TrialResult:
             "measured_poses": self.measured_poses,
             "skills": self.skills,
             "outcomes": self.outcomes,
-            "planning_s": self.planning_s,
             "plan_values": self.plan_values,
             "contact": self.contact.astype(np.uint8),
         }
@@ -286,4 +290,7 @@ def navigate(
         **result.summary(),
     }
     h5.write_file(out, TRIAL_FORMAT, result.to_arrays(), attrs={"summary": summary}, config=asdict(config), seed=seed)
+    times = result.planning_s
+    log.info("%s: %s after %d actions; planning %.3f s/action (max %.3f s)", out, result.termination,
+             result.n_actions, times.mean() if len(times) else 0.0, times.max() if len(times) else 0.0)
     return result

@@ -373,3 +373,23 @@ def test_direct_surrogate_resume_is_exact():
     d, f, dis = resumed.predict(g[:5])
     assert d.shape == (5, 2) and f.shape == (5,) and (dis == 0).all()
     assert straight.summary()["trainings"] == 3
+
+
+def test_early_stopping_counts_epochs_below_the_relative_gain():
+    from daqd.models.training import EarlyStopping
+
+    stop = EarlyStopping(patience=2, min_improvement=0.01)
+    for loss in (10.0, 5.0, 4.99):
+        stop.update(loss)
+    assert not stop.stop and stop.best == 5.0  # 4.99 gains 0.2 %, < 1 % of 5
+    stop.update(4.0)  # a real gain resets the count
+    assert stop.stale == 0 and stop.best == 4.0
+    stop.update(3.99)
+    stop.update(3.98)
+    assert stop.stop and stop.history == [10.0, 5.0, 4.99, 4.0, 3.99, 3.98]
+    negative = EarlyStopping(patience=1, min_improvement=0.01)
+    negative.update(-50.0)
+    negative.update(-50.6)  # NLL losses are negative: the gain is relative to |best|
+    assert negative.stale == 0
+    negative.update(-50.7)
+    assert negative.stop

@@ -7,7 +7,6 @@ inputs and outputs standardised by the statistics of the data of each fit.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +16,7 @@ import torch.nn.functional as F
 from daqd.config import require
 from daqd.hexapod.controller import N_PARAMS
 from daqd.models.ensemble import MIN_STD, config_from_state, config_state
-from daqd.models.training import load_optimizer_state, optimizer_state
+from daqd.models.training import EarlyStopping, load_optimizer_state, optimizer_state
 
 
 @dataclass(frozen=True)
@@ -100,10 +99,9 @@ class DirectModel:
         x_train, y_train = x[perm[:n_train]], y[perm[:n_train]]
         x_test, y_test = x[perm[n_train:]], y[perm[n_train:]]
 
-        history: list[float] = []
-        best = math.inf
-        stale = epochs = steps = 0
-        while stale < cfg.patience and steps < cfg.max_steps:
+        stopping = EarlyStopping(cfg.patience, cfg.min_improvement)
+        steps = 0
+        while not stopping.stop and steps < cfg.max_steps:
             order = torch.from_numpy(rng.permutation(n_train))
             for lo in range(0, n_train, cfg.batch_size):
                 if steps == cfg.max_steps:
@@ -115,18 +113,12 @@ class DirectModel:
                 self.optimizer.step()
                 steps += 1
             with torch.no_grad():
-                loss = F.mse_loss(self.net(x_test), y_test).item()
-            history.append(loss)
-            if epochs == 0 or best - loss > cfg.min_improvement * abs(best):
-                best, stale = loss, 0
-            else:
-                stale += 1
-            epochs += 1
+                stopping.update(F.mse_loss(self.net(x_test), y_test).item())
         return {
-            "epochs": epochs,
+            "epochs": len(stopping.history),
             "steps": steps,
-            "holdout_loss_history": history,
-            "holdout_loss": history[-1],
+            "holdout_loss_history": stopping.history,
+            "holdout_loss": stopping.history[-1],
             "n_samples": n,
         }
 

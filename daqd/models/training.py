@@ -101,6 +101,29 @@ def train_step(
     return loss.item()
 
 
+class EarlyStopping:
+    """The authors' rule: stop after ``patience`` consecutive epochs whose
+    holdout loss beats the best so far by less than ``min_improvement``
+    (relative). The first epoch always sets the best."""
+
+    def __init__(self, patience: int, min_improvement: float):
+        self.patience, self.min_improvement = patience, min_improvement
+        self.best = math.inf
+        self.stale = 0
+        self.history: list[float] = []
+
+    @property
+    def stop(self) -> bool:
+        return self.stale >= self.patience
+
+    def update(self, loss: float) -> None:
+        if not self.history or self.best - loss > self.min_improvement * abs(self.best):
+            self.best, self.stale = loss, 0
+        else:
+            self.stale += 1
+        self.history.append(loss)
+
+
 def holdout_split(n: int, config: TrainingConfig) -> int:
     """Number of training transitions: max(int((1-f) N), N - holdout_max), as the authors."""
     return max(int((1.0 - config.holdout_fraction) * n), n - config.holdout_max)
@@ -134,27 +157,20 @@ def train(
     y_test = y[test_rows].expand(E, -1, -1)
     steps_per_epoch = math.ceil(n_train / config.batch_size)
 
-    history: list[float] = []
-    best = math.inf
-    stale = epochs = steps = 0
-    while stale < config.patience and steps < config.max_steps:
+    stopping = EarlyStopping(config.patience, config.min_improvement)
+    steps = 0
+    while not stopping.stop and steps < config.max_steps:
         for _ in range(min(steps_per_epoch, config.max_steps - steps)):
             train_step(model, optimizer, x, y, train_rows, config.batch_size, rng)
             steps += 1
         with torch.no_grad():
             member_losses = gaussian_nll(*model(x_test), y_test)
-        loss = member_losses.mean().item()
-        history.append(loss)
-        if epochs == 0 or best - loss > config.min_improvement * abs(best):
-            best, stale = loss, 0
-        else:
-            stale += 1
-        epochs += 1
+        stopping.update(member_losses.mean().item())
     return {
-        "epochs": epochs,
+        "epochs": len(stopping.history),
         "steps": steps,
-        "holdout_loss_history": history,
-        "holdout_loss": history[-1],
+        "holdout_loss_history": stopping.history,
+        "holdout_loss": stopping.history[-1],
         "holdout_member_losses": member_losses.numpy().copy(),
         "n_transitions": n,
         "n_train": n_train,

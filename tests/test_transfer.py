@@ -1,0 +1,69 @@
+"""Continual acquisition from a saved model checkpoint (tiny budgets)."""
+
+import numpy as np
+import pytest
+
+from daqd import h5
+from daqd.experiment import write_model
+from daqd.models.ensemble import EnsembleConfig
+from daqd.models.surrogates import DynamicsSurrogate
+from daqd.models.training import TrainingConfig
+from daqd.tasks import get_task
+from daqd.transfer import TransferStage, load_model, transfer
+
+from fakes import FakeEvaluator
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    """A small ensemble trained on fake-robot transitions, saved as the DA-QD stage saves it."""
+    task = get_task("omni")
+    start = np.zeros(48)
+    sur = DynamicsSurrogate(task, start, EnsembleConfig(hidden=(32, 32)), TrainingConfig(max_steps=30), seed=0)
+    genotypes = np.random.default_rng(0).uniform(size=(20, 36))
+    sur.observe(genotypes, FakeEvaluator()(genotypes))
+    assert sur.maybe_train(0) is not None
+    path = tmp_path_factory.mktemp("model") / "model.h5"
+    write_model(path, sur, {"task": "omni"}, seed=0)
+    return path, sur
+
+
+def test_checkpoint_round_trip_predicts_identically(model_file):
+    path, sur = model_file
+    model, start, content = load_model(path)
+    assert content.format == "daqd.dynamics_model"
+    g = np.random.default_rng(1).uniform(size=(7, 36))
+    from daqd.models.imagination import imagine
+
+    a = imagine(sur.model, g, sur.start_state).states
+    b = imagine(model, g, start).states
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.slow
+def test_transfer_runs_from_a_saved_checkpoint(model_file, tmp_path):
+    path, _ = model_file
+    out = transfer(path, 600, seed=0, out=tmp_path / "transfer.h5", workers=0, progress=False,
+                   stage=TransferStage(few_shot=5))
+    content = h5.read_file(out, "daqd.transfer")
+    imagined = content.data["imagined_archive"]
+    n = len(imagined["fitness"])
+    assert content.attrs["imagined_size"] == n and n >= 5
+    assert int(content.attrs["n_model_evals"]) == 600
+    rows = h5.attr_json(content.attrs, "summary")
+    assert set(rows) == {"DA-QD", "DA-QD (20-shot)", "DA-QD (0-shot)"}
+    assert rows["DA-QD"]["evaluations"] == n
+    real = content.data["real_evaluation"]["fitness"]
+    assert len(real) == n
+    # the selection really takes the lowest-disagreement skills...
+    chosen = content.data["few_shot"]["indices"]
+    dis = imagined["disagreement"]
+    assert len(chosen) == 5 and np.max(dis[chosen]) <= np.min(np.delete(dis, chosen))
+    # ... and 0-shot is the best imagined return among them, executed for real
+    zero = int(content.data["few_shot"]["zero_shot_index"])
+    assert zero in chosen and imagined["fitness"][zero] == np.max(imagined["fitness"][chosen])
+    assert rows["DA-QD (0-shot)"]["best_return"] == pytest.approx(real[zero])
+    assert rows["DA-QD (20-shot)"]["best_return"] == pytest.approx(real[chosen].max())
+    assert rows["DA-QD"]["repertoire_size"] == len(content.data["real_archive"]["fitness"])
+    # forward task: 6-D imagined descriptors
+    assert imagined["descriptors"].shape == (n, 6)

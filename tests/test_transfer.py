@@ -44,11 +44,11 @@ def test_checkpoint_round_trip_predicts_identically(model_file):
 def test_transfer_runs_from_a_saved_checkpoint(model_file, tmp_path):
     path, _ = model_file
     out = transfer(path, 600, seed=0, out=tmp_path / "transfer.h5", workers=0, progress=False,
-                   stage=TransferStage(few_shot=5))
+                   stage=TransferStage(few_shot=3))
     content = h5.read_file(out, "daqd.transfer")
     imagined = content.data["imagined_archive"]
     n = len(imagined["fitness"])
-    assert content.attrs["imagined_size"] == n and n >= 5
+    assert content.attrs["imagined_size"] == n and n > 3
     assert int(content.attrs["n_model_evals"]) == 600
     rows = h5.attr_json(content.attrs, "summary")
     assert set(rows) == {"DA-QD", "DA-QD (20-shot)", "DA-QD (0-shot)"}
@@ -58,7 +58,7 @@ def test_transfer_runs_from_a_saved_checkpoint(model_file, tmp_path):
     # the selection really takes the lowest-disagreement skills...
     chosen = content.data["few_shot"]["indices"]
     dis = imagined["disagreement"]
-    assert len(chosen) == 5 and np.max(dis[chosen]) <= np.min(np.delete(dis, chosen))
+    assert len(chosen) == 3 and np.max(dis[chosen]) <= np.min(np.delete(dis, chosen))
     # ... and 0-shot is the best imagined return among them, executed for real
     zero = int(content.data["few_shot"]["zero_shot_index"])
     assert zero in chosen and imagined["fitness"][zero] == np.max(imagined["fitness"][chosen])

@@ -255,7 +255,7 @@ def cmd_inspect(args):
     from daqd.inspect import describe, render
 
     info = describe(args.file)
-    print(json.dumps(info, indent=2, default=float) if args.json else render(info))
+    print(json.dumps(info, indent=2, allow_nan=False) if args.json else render(info))
 
 
 def _add_inspect(sub):

@@ -17,6 +17,19 @@ def _archive_summary(archive: dict, task_name: str) -> dict:
     return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in stats.items()}
 
 
+def _finite(value):
+    """NaN/inf -> None, recursively, so that --json prints strict JSON."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
 def _history(loss) -> dict:
     loss = np.asarray(loss, float)
     if loss.size == 0:
@@ -77,12 +90,14 @@ def describe(path) -> dict:
         if summary is not None:
             info["summary"] = summary
         info["groups"] = sorted(c.data)
-    return info
+    return _finite(info)
 
 
 def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
+    if v is None:
+        return "-"
     return str(v)
 
 

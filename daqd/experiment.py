@@ -26,6 +26,9 @@ from daqd.tasks import get_task
 
 log = logging.getLogger(__name__)
 
+#: seconds between progress lines in the log when the progress bar is off
+LOG_EVERY_S = 30.0
+
 
 def _model_configs():
     # imported lazily: torch costs a second at start-up and random/qd never need it
@@ -159,7 +162,7 @@ def discover(
             log.info("resumed %s from %s at %d evaluations", out, ckpt, run.n_evals)
         model_snapshots = {}
         bar = _progress(progress, budget, run.n_evals, algo)
-        last_ckpt = time.monotonic()
+        last_ckpt = last_log = time.monotonic()
         while not run.finished:
             before = run.n_evals
             row = run.step()
@@ -167,6 +170,10 @@ def discover(
                 model_snapshots[run.n_evals] = surrogate.model.state()
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
+            if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
+                # without a bar (Snakemake logs), a line now and then shows the run is alive
+                log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
+                last_log = time.monotonic()
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
                 _save_checkpoint(ckpt, run, key)
                 last_ckpt = time.monotonic()

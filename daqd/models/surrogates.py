@@ -6,13 +6,13 @@ schedule (iteration % 40 == 0, or more than 500 real evaluations since the last
 training), and expose their full state as nested dicts of numpy values, so a run
 resumed from ``state()`` continues bit for bit.
 
+Both implement the loop's ``daqd.qd.discovery.Surrogate`` protocol.
+
 Transitions: a real episode has 301 states and 300 actions, so it yields 300
 transitions (s_t, a_t, s_{t+1}), t = 0..299.
 """
 
 from __future__ import annotations
-
-from typing import Protocol
 
 import numpy as np
 
@@ -29,15 +29,6 @@ from daqd.models.training import (
 )
 from daqd.tasks import get_task
 from daqd.trajectory import STATE_DIM, Trajectory
-
-
-class Surrogate(Protocol):
-    def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-    def observe(self, genotypes: np.ndarray, trajectory: Trajectory, descriptors, fitness) -> None: ...
-    def maybe_train(self, iteration: int, archive) -> dict | None: ...
-    def state(self) -> dict: ...
-    def load_state(self, state: dict) -> None: ...
-    def summary(self) -> dict: ...
 
 
 # --- numpy Generator state as a fixed-size integer array (HDF5-friendly) --------

@@ -68,12 +68,24 @@ class DiscoveryConfig:
 
 
 class Surrogate(Protocol):
-    def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-    def observe(self, genotypes, trajectory: Trajectory, descriptors, fitness) -> None: ...
-    def maybe_train(self, iteration: int, archive) -> dict | None: ...
-    def state(self) -> dict: ...
+    """What a model-based algorithm plugs into the loop (``daqd.models.surrogates``)."""
+
+    def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Imagined descriptors (B, D), fitness (B,) and disagreement (B,)."""
+
+    def observe(self, genotypes, trajectory: Trajectory, descriptors, fitness) -> None:
+        """Every real evaluation, in order."""
+
+    def maybe_train(self, iteration: int, archive) -> dict | None:
+        """Train if due; return what happened (``holdout_loss``, ...) or None."""
+
+    def state(self) -> dict:
+        """Everything needed to resume bit for bit (picklable)."""
+
     def load_state(self, state: dict) -> None: ...
-    def summary(self) -> dict: ...
+
+    def summary(self) -> dict:
+        """For inspect and progress: architecture, transitions seen, losses."""
 
 
 def new_archive(task: Task, cfg: ArchiveConfig) -> UnstructuredArchive:

@@ -21,10 +21,14 @@ from daqd.trajectory import POS, ROTVEC
 def _timed(workers: int, params, config) -> dict:
     t0 = time.perf_counter()
     with Evaluator(workers, config) as ev:
+        # one episode per worker first: a worker may still be building and
+        # settling its world when the pool returns, which is start-up, not speed
+        ev.evaluate(params[:workers])
+        step0, cpu0 = ev.step_seconds, ev.cpu_seconds
         t1 = time.perf_counter()
         ev.evaluate(params)
         t2 = time.perf_counter()
-        return {"wall": t2 - t1, "step": ev.step_seconds, "cpu": ev.cpu_seconds, "startup": t1 - t0}
+        return {"wall": t2 - t1, "step": ev.step_seconds - step0, "cpu": ev.cpu_seconds - cpu0, "startup": t1 - t0}
 
 
 def run(n_episodes: int = 40, seed: int = 0, config: SimConfig = SimConfig()) -> dict:

@@ -81,4 +81,4 @@ navigation:
   worlds: [sim, reality-gap]
   trial:               # NavigationConfig of daqd.navigation (sim: the shared `sim` above)
     max_actions: 30
-    mcts: {trees: 1, iterations: 1000}
+    mcts: {trees: 4, iterations: 5000}   # the paper's planner: 0.06 s per action (daqd bench plan)

@@ -51,12 +51,16 @@ def repertoire(run_path, out):
     x, y, yaw = run.outcome[:, 0], run.outcome[:, 1], run.outcome[:, 2]
     fig, ax = plt.subplots(figsize=(4.6, 4))
     sc = ax.scatter(x, y, c=run.fitness, cmap="viridis", vmin=-np.pi, vmax=0, s=8)
-    ax.quiver(x, y, np.cos(yaw), np.sin(yaw), run.fitness, cmap="viridis", clim=(-np.pi, 0),
-              angles="xy", scale_units="xy", scale=25, width=0.003)
+    # zoom to the repertoire (the descriptor space spans +-1.5 m), arrows a
+    # twentieth of the view long so headings stay readable at any budget
+    half = float(np.clip(1.15 * np.abs(run.outcome[:, :2]).max(initial=0.1), 0.25, 1.5))
+    ax.quiver(x, y, np.cos(yaw), np.sin(yaw), angles="xy", scale_units="xy", scale=20 / (2 * half),
+              width=0.004, color="0.25", zorder=1)
+    sc.set_zorder(2)
     fig.colorbar(sc, ax=ax, label="fitness (−|heading error|, rad)")
     ax.set_aspect("equal")
-    ax.set_xlim(-1.5, 1.5)
-    ax.set_ylim(-1.5, 1.5)
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
     ax.set_xlabel("final x (m)")
     ax.set_ylabel("final y (m)")
     ax.set_title(f"{LABELS.get(run.algo, run.algo)}: {len(run.fitness)} skills, {run.n_evals:,} evals")

@@ -20,7 +20,7 @@ def _save(fig, out):
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     # no timestamp in the PNG metadata: the figure is a pure function of its data
-    fig.savefig(out, dpi=150, bbox_inches="tight", metadata={"Software": None})
+    fig.savefig(out, dpi=150, metadata={"Software": None})
     plt.close(fig)
     return out
 
@@ -29,7 +29,7 @@ def sample_efficiency(csv, out):
     """Fig. 3B/C: repertoire size and QD-score against real evaluations,
     median and interquartile band over seeds."""
     df = pd.read_csv(csv)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), layout="constrained")
     for ax, metric, title in zip(axes, ("size", "qd_score"), ("Repertoire size", "QD-score")):
         for algo in [a for a in LABELS if a in set(df.algorithm)]:
             d = df[df.algorithm == algo]
@@ -49,7 +49,7 @@ def repertoire(run_path, out):
 
     run = h5.read_run(run_path)
     x, y, yaw = run.outcome[:, 0], run.outcome[:, 1], run.outcome[:, 2]
-    fig, ax = plt.subplots(figsize=(4.6, 4))
+    fig, ax = plt.subplots(figsize=(4.6, 4), layout="constrained")
     sc = ax.scatter(x, y, c=run.fitness, cmap="viridis", vmin=-np.pi, vmax=0, s=8)
     # zoom to the repertoire (the descriptor space spans +-1.5 m), arrows a
     # twentieth of the view long so headings stay readable at any budget
@@ -77,7 +77,8 @@ def navigation(csv, out):
     damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
     worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
     reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
-    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.4 * len(worlds), 3 * len(damages)), squeeze=False)
+    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.4 * len(worlds), 3.2 * len(damages)),
+                             squeeze=False, layout="constrained")
     for i, damage in enumerate(damages):
         for j, world in enumerate(worlds):
             ax = axes[i][j]

@@ -3,7 +3,6 @@ navigation-trial file, and the file it came from is listed beside it."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -23,14 +22,11 @@ PAPER_TABLE1 = {
 }
 
 
-def _run_row(path) -> dict:
+def _run_row(path) -> tuple[int, dict]:
+    """(seed, Table I values) of a forward QD run file."""
     run = h5.read_run(path)
-    return {"evaluations": run.n_evals, "best_return": float(run.fitness.max()),
-            "mean_return": float(run.fitness.mean()), "repertoire_size": len(run.fitness)}
-
-
-def _seed_of(path) -> int:
-    return h5.read_file(path).seed
+    return run.seed, {"evaluations": run.n_evals, "best_return": float(run.fitness.max()),
+                      "mean_return": float(run.fitness.mean()), "repertoire_size": len(run.fitness)}
 
 
 def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
@@ -39,12 +35,13 @@ def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
 
     records = []
     for path in transfers:
-        seed = _seed_of(path)
-        for algorithm, values in table_rows(path).items():
+        seed, rows = table_rows(path)
+        for algorithm, values in rows.items():
             records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
     for algorithm, paths in (("QD (Equivalent)", qd_equivalent), ("QD (Upp. Baseline)", qd_upper)):
         for path in paths:
-            records.append({"algorithm": algorithm, "seed": _seed_of(path), **_run_row(path), "source": str(path)})
+            seed, values = _run_row(path)
+            records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
     df = pd.DataFrame.from_records(records, columns=["algorithm", "seed", *TABLE1_VALUES, "source"])
     return df.astype({c: float for c in TABLE1_VALUES})
 
@@ -108,7 +105,6 @@ def write_table1(transfers, qd_equivalent, qd_upper, out) -> pd.DataFrame:
 # --- sample efficiency ------------------------------------------------------------
 
 EFFICIENCY_METRICS = ("size", "qd_score", "coverage", "max_fitness")
-_ALGO_FROM_PATH = re.compile(r"/(random|qd|mqd|daqd)/seed(\d+)/")
 
 
 def sample_efficiency_long(runs) -> pd.DataFrame:

@@ -194,13 +194,11 @@ def cmd_aggregate(args):
     from daqd import aggregate
 
     if args.table == "table1":
-        table = aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out)
+        print(aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out).to_string(index=False))
     elif args.table == "sample-efficiency":
-        table = aggregate.write_sample_efficiency(args.runs, args.out)
+        aggregate.write_sample_efficiency(args.runs, args.out)
     else:
-        table = aggregate.write_navigation(args.trials, args.out)
-    if args.table == "table1":
-        print(table.to_string(index=False))
+        aggregate.write_navigation(args.trials, args.out)
     print(args.out)
 
 

@@ -31,7 +31,8 @@ LOG_EVERY_S = 30.0
 
 
 def _model_configs():
-    # imported lazily: torch costs a second at start-up and random/qd never need it
+    # imported on use: these dataclasses live beside torch code, and importing
+    # daqd.experiment (e.g. for its helpers) should not pay for torch
     from daqd.models.direct import DirectConfig
     from daqd.models.ensemble import EnsembleConfig
     from daqd.models.training import TrainingConfig
@@ -67,9 +68,9 @@ class DiscoverStage:
 MODEL_SECTIONS = {"daqd": ("ensemble", "training"), "mqd": ("direct",)}
 
 
-def resolved_config(task: str, algo: str, budget: int, seed: int, snapshots, stage: DiscoverStage) -> dict:
-    """The complete configuration recorded in the run file (defaults filled in)."""
-    typed = stage.typed(task)
+def resolved_config(task: str, algo: str, budget: int, seed: int, snapshots, typed: dict) -> dict:
+    """The complete configuration recorded in the run file (defaults filled in);
+    ``typed`` is :meth:`DiscoverStage.typed`."""
     # only the sections this algorithm reads, so that a run file never records
     # (possibly stale) defaults of a model it did not use
     used = {"sim", "archive", "discovery"} | set(MODEL_SECTIONS.get(algo, ()))
@@ -143,8 +144,8 @@ def discover(
     if model_out is not None and algo != "daqd":
         raise ValueError("--model-out is only meaningful for --algo daqd (the dynamics model)")
     out = Path(out)
-    config = resolved_config(task, algo, budget, seed, snapshots, stage)
     typed = stage.typed(task)
+    config = resolved_config(task, algo, budget, seed, snapshots, typed)
     key = canonical_json(config)
     ckpt = checkpoint_path(out)
     task_obj = get_task(task)

@@ -160,7 +160,7 @@ def imagined_archive_size(path) -> int:
     return int(content.attrs["imagined_size"])
 
 
-def table_rows(path) -> dict[str, dict]:
-    """The per-seed rows of Table I stored in a transfer file."""
+def table_rows(path) -> tuple[int, dict[str, dict]]:
+    """(seed, this seed's rows of Table I) stored in a transfer file."""
     content = h5.read_file(path, "daqd.transfer")
-    return h5.attr_json(content.attrs, "summary")
+    return content.seed, h5.attr_json(content.attrs, "summary")

@@ -20,6 +20,7 @@ import numpy as np
 from daqd import h5
 from daqd.config import canonical_json, from_dict
 from daqd.hexapod.sim import SimConfig
+from daqd.models.config import DirectConfig, EnsembleConfig, TrainingConfig
 from daqd.qd.archive import ArchiveConfig
 from daqd.qd.discovery import ALGORITHMS, METRIC_COLUMNS, Discovery, DiscoveryConfig, archive_arrays
 from daqd.tasks import get_task
@@ -28,16 +29,6 @@ log = logging.getLogger(__name__)
 
 #: seconds between progress lines in the log when the progress bar is off
 LOG_EVERY_S = 30.0
-
-
-def _model_configs():
-    # imported on use: these dataclasses live beside torch code, and importing
-    # daqd.experiment (e.g. for its helpers) should not pay for torch
-    from daqd.models.direct import DirectConfig
-    from daqd.models.ensemble import EnsembleConfig
-    from daqd.models.training import TrainingConfig
-
-    return EnsembleConfig, TrainingConfig, DirectConfig
 
 
 @dataclass(frozen=True)
@@ -54,7 +45,6 @@ class DiscoverStage:
     def typed(self, task_name: str) -> dict:
         """Validated dataclasses; archive defaults depend on the task (l)."""
         task = get_task(task_name)
-        EnsembleConfig, TrainingConfig, DirectConfig = _model_configs()
         return {
             "sim": from_dict(SimConfig, self.sim, "sim"),
             "archive": from_dict(ArchiveConfig, {"l": task.archive_l, **self.archive}, "archive"),

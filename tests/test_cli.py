@@ -84,3 +84,14 @@ def test_snapshot_beyond_budget_is_refused(tmp_path, capsys):
     code = main(["discover", "--algo", "qd", "--budget", "100", "--snapshots", "500", "--out", str(out), "--no-progress"])
     assert code == 2 and "outside" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_random_run_never_imports_torch(tmp_path):
+    # the model configs are validated for every stage; only DA-QD/M-QD may pay for torch
+    code = (
+        "import sys; from daqd.experiment import discover; "
+        f"discover('omni', 'random', 10, 0, {str(tmp_path / 'r.h5')!r}, progress=False); "
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    assert out.split()[-1] == "False"

@@ -1,5 +1,4 @@
 import hashlib
-import json
 
 import h5py
 import numpy as np
@@ -102,7 +101,7 @@ def test_table1_rows_columns_and_medians(tmp_path):
         for lst, name, budget in ((equiv, "eq", 300), (upper, "up", 700)):
             run = small_run(seed, budget, task="forward")
             lst.append(write_run(tmp_path / f"{name}{seed}.h5", run, {}))
-    table = write_table1(transfers, equiv, upper, tmp_path / "table1.csv")
+    write_table1(transfers, equiv, upper, tmp_path / "table1.csv")
     csv = pd.read_csv(tmp_path / "table1.csv")
     assert list(csv.algorithm) == TABLE1_ROWS
     assert list(csv.columns[:6]) == ["algorithm", "evaluations", "best_return", "mean_return", "repertoire_size", "n_seeds"]

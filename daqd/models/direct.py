@@ -7,41 +7,15 @@ inputs and outputs standardised by the statistics of the data of each fit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from daqd.config import require
 from daqd.hexapod.controller import N_PARAMS
-from daqd.models.ensemble import MIN_STD, config_from_state, config_state
+from daqd.models.config import DirectConfig, config_from_state, config_state
+from daqd.models.ensemble import MIN_STD
 from daqd.models.training import EarlyStopping, load_optimizer_state, optimizer_state
-
-
-@dataclass(frozen=True)
-class DirectConfig:
-    hidden: int = 64
-    lr: float = 1e-3
-    batch_size: int = 32
-    holdout_fraction: float = 0.2
-    patience: int = 2
-    min_improvement: float = 0.01
-    max_steps: int = 10_000
-    # the authors' direct variant trains on the same schedule as DA-QD's model
-    train_every_iterations: int = 40
-    train_every_evals: int = 500
-
-    def __post_init__(self):
-        require(self.hidden >= 1, f"direct.hidden must be >= 1, got {self.hidden}")
-        require(self.lr > 0, f"direct.lr must be > 0, got {self.lr}")
-        require(self.batch_size >= 1, f"direct.batch_size must be >= 1, got {self.batch_size}")
-        require(0 < self.holdout_fraction < 1, f"direct.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
-        require(self.patience >= 1, f"direct.patience must be >= 1, got {self.patience}")
-        require(self.min_improvement >= 0, f"direct.min_improvement must be >= 0, got {self.min_improvement}")
-        require(self.max_steps >= 1, f"direct.max_steps must be >= 1, got {self.max_steps}")
-        require(self.train_every_iterations >= 1, "direct.train_every_iterations must be >= 1")
-        require(self.train_every_evals >= 0, "direct.train_every_evals must be >= 0")
 
 
 def _stats(x: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:

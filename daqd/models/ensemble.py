@@ -9,56 +9,17 @@ refitted by :func:`daqd.models.training.train` on the whole replay buffer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from daqd.config import from_dict, require, to_dict
+from daqd.models.config import EnsembleConfig, config_from_state, config_state
 from daqd.trajectory import ACTION_DIM, STATE_DIM
 
 IN_DIM = STATE_DIM + ACTION_DIM
 # the authors' fit_input_stats: near-constant columns are left unscaled
 MIN_STD = 1e-12
-
-
-@dataclass(frozen=True)
-class EnsembleConfig:
-    members: int = 4
-    hidden: tuple[int, ...] = (500, 500)
-    logstd_min: float = -1.0
-    logstd_max: float = 1.0
-    #: L2 coefficient per layer (each hidden layer, then the output layer)
-    weight_decay: tuple[float, ...] = (2.5e-5, 5e-5, 7.5e-5)
-
-    def __post_init__(self):
-        require(self.members >= 1, f"ensemble.members must be >= 1, got {self.members}")
-        require(len(self.hidden) >= 1, "ensemble.hidden needs at least one layer")
-        require(all(h >= 1 for h in self.hidden), f"ensemble.hidden sizes must be >= 1, got {self.hidden}")
-        require(
-            self.logstd_min < self.logstd_max,
-            f"ensemble.logstd_min ({self.logstd_min}) must be below logstd_max ({self.logstd_max})",
-        )
-        require(
-            len(self.weight_decay) == len(self.hidden) + 1,
-            f"ensemble.weight_decay needs one value per layer ({len(self.hidden) + 1}), got {len(self.weight_decay)}",
-        )
-        require(all(w >= 0 for w in self.weight_decay), "ensemble.weight_decay values must be >= 0")
-
-
-def _to_plain(value):
-    """numpy scalars/arrays (as read back from HDF5) -> python values for from_dict."""
-    return np.asarray(value).tolist() if isinstance(value, (np.ndarray, np.generic)) else value
-
-
-def config_state(cfg) -> dict:
-    """A config dataclass as a dict of numpy scalars/arrays."""
-    return {k: np.asarray(v) for k, v in to_dict(cfg).items()}
-
-
-def config_from_state(cls, state: dict):
-    return from_dict(cls, {k: _to_plain(v) for k, v in state.items()})
 
 
 def _init_weight(members: int, n_in: int, n_out: int, generator: torch.Generator) -> torch.Tensor:

@@ -17,38 +17,13 @@ buffer, rng state) for a fixed number of torch threads.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from daqd.config import require
+from daqd.models.config import TrainingConfig
 from daqd.models.ensemble import ProbabilisticEnsemble
 from daqd.models.replay import ReplayBuffer
-
-
-@dataclass(frozen=True)
-class TrainingConfig:
-    lr: float = 1e-3
-    batch_size: int = 512  # per member
-    holdout_fraction: float = 0.1
-    holdout_max: int = 8092  # the authors' constant (not 8192)
-    patience: int = 5  # epochs without a `min_improvement` relative gain
-    min_improvement: float = 0.01
-    max_steps: int = 100_000  # gradient steps per training call
-    train_every_iterations: int = 40
-    train_every_evals: int = 500
-
-    def __post_init__(self):
-        require(self.lr > 0, f"training.lr must be > 0, got {self.lr}")
-        require(self.batch_size >= 1, f"training.batch_size must be >= 1, got {self.batch_size}")
-        require(0 < self.holdout_fraction < 1, f"training.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
-        require(self.holdout_max >= 1, f"training.holdout_max must be >= 1, got {self.holdout_max}")
-        require(self.patience >= 1, f"training.patience must be >= 1, got {self.patience}")
-        require(self.min_improvement >= 0, f"training.min_improvement must be >= 0, got {self.min_improvement}")
-        require(self.max_steps >= 1, f"training.max_steps must be >= 1, got {self.max_steps}")
-        require(self.train_every_iterations >= 1, "training.train_every_iterations must be >= 1")
-        require(self.train_every_evals >= 0, "training.train_every_evals must be >= 0")
 
 
 def make_optimizer(model: ProbabilisticEnsemble, config: TrainingConfig) -> torch.optim.Adam:

@@ -307,11 +307,12 @@ def test_trial_stops_on_collision():
     assert res.contact[-1] and res.collisions == 1 and res.contacts == 1
 
 
-def test_navigate_writes_trial_file(tmp_path, monkeypatch):
+def test_navigate_writes_trial_file(tmp_path, monkeypatch, caplog):
     h5 = pytest.importorskip("daqd.h5")
     from daqd import aggregate
     from daqd.navigation import rte
 
+    caplog.set_level("INFO", logger=rte.__name__)
     genotypes, desc, outcome = straight_repertoire()
     m = len(genotypes)
     run = tmp_path / "run.h5"
@@ -329,8 +330,10 @@ def test_navigate_writes_trial_file(tmp_path, monkeypatch):
     # same inputs, same bytes
     out2 = tmp_path / "trial2.h5"
     rte.navigate(str(run), config={"maze": "open", "max_actions": 20, "mcts": {"trees": 1, "iterations": 300}}, seed=1, out=out2, damage="none", progress=False)
-    c2 = h5.read_file(out2, "daqd.navigation_trial")
-    assert np.array_equal(c2.data["poses"], content.data["poses"])
+    assert out2.read_bytes() == out.read_bytes()
+    # planning times stay out of the file but are logged, one per action
+    logged = [r.getMessage() for r in caplog.records if r.getMessage().startswith("planning seconds per action:")]
+    assert len(logged) == 2 and len(logged[-1].split(":")[1].split()) == res.n_actions
 
 
 @pytest.mark.slow

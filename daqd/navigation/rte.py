@@ -293,4 +293,6 @@ def navigate(
     times = result.planning_s
     log.info("%s: %s after %d actions; planning %.3f s/action (max %.3f s)", out, result.termination,
              result.n_actions, times.mean() if len(times) else 0.0, times.max() if len(times) else 0.0)
+    # the per-action record the trial file leaves out (it must stay byte-identical across reruns)
+    log.info("planning seconds per action: %s", " ".join(f"{t:.3f}" for t in times))
     return result

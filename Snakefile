@@ -39,3 +39,4 @@ rule all:
         "results/figures/sample_efficiency.png",
         "results/figures/repertoire_omni.png",
         "results/figures/navigation.png",
+        "results/figures/navigation_paths.png",

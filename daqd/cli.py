@@ -226,8 +226,10 @@ def cmd_plot(args):
         plots.sample_efficiency(args.csv, args.out)
     elif args.figure == "repertoire":
         plots.repertoire(args.run, args.out)
-    else:
+    elif args.figure == "navigation":
         plots.navigation(args.csv, args.out)
+    else:
+        plots.navigation_paths(args.csv, args.out)
     print(args.out)
 
 
@@ -242,6 +244,9 @@ def _add_plot(sub):
     a.add_argument("--out", required=True)
     a = f.add_parser("navigation", help="Fig. 5 box plots from results/navigation.csv")
     a.add_argument("--csv", required=True)
+    a.add_argument("--out", required=True)
+    a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
+    a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")
     a.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot)
 

@@ -98,3 +98,72 @@ def navigation(csv, out):
             ax.set_ylabel("actions to goal")
             ax.grid(alpha=0.3, axis="y")
     return _save(fig, out)
+
+
+def median_trial(trials: pd.DataFrame) -> pd.Series:
+    """The trial whose action count is nearest the median of its group (failures
+    count with the actions they took; ties go to the lowest seed), i.e. the
+    example the paper's Fig. 5B draws."""
+    gap = (trials.actions - trials.actions.median()).abs()
+    return trials.assign(_gap=gap).sort_values(["_gap", "seed"]).iloc[0]
+
+
+def _trial_path(source, csv: Path) -> Path:
+    # the workflow writes sources relative to its directory, whose results/ holds
+    # the CSV; `daqd aggregate` run by hand writes them relative to its cwd
+    path = Path(source)
+    if path.is_absolute():
+        return path
+    beside = csv.resolve().parent.parent / path
+    return beside if beside.exists() else path
+
+
+def navigation_paths(csv, out):
+    """Fig. 5B: in the maze, the path of each repertoire's median trial, one
+    panel per damage x world; a failed trial ends in a cross."""
+    from daqd import h5
+    from daqd.navigation.maze import load_maze
+
+    csv = Path(csv)
+    df = pd.read_csv(csv)
+    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
+    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
+    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    colours = {"daqd": COLOURS["daqd"], "qd": COLOURS["qd"], "qd_upper": "tab:green"}
+    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.8 * len(worlds), 3.4 * len(damages)),
+                             squeeze=False, layout="constrained")
+    mazes = {}
+    for i, damage in enumerate(damages):
+        for j, world in enumerate(worlds):
+            ax = axes[i][j]
+            cell = df[(df.damage.astype(str) == damage) & (df.world == world)]
+            for rep in reps:
+                trials = cell[cell.repertoire == rep]
+                if trials.empty:
+                    continue
+                row = median_trial(trials)
+                content = h5.read_file(_trial_path(row.source, csv), "daqd.navigation_trial")
+                maze_name = h5.attr_json(content.attrs, "summary")["maze"]
+                if maze_name not in mazes:
+                    mazes[maze_name] = load_maze(maze_name)
+                poses = content.data["poses"]
+                ok = bool(row.success)
+                ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=colours[rep],
+                        label=f"{REPERTOIRE_LABELS[rep]} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
+                if not ok:
+                    ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=colours[rep])
+            maze = mazes.get(maze_name) if mazes else None
+            if maze is not None:
+                for x, y, r in maze.obstacles:
+                    ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
+                ax.plot(*maze.start[:2], "k^", ms=7)
+                ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="k", lw=1.2))
+                xmin, xmax, ymin, ymax = maze.bounds
+                ax.set_xlim(xmin, xmax)
+                ax.set_ylim(ymin, ymax)
+            ax.set_aspect("equal")
+            ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
+            # below the map, where it hides neither the path nor the goal
+            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False,
+                      title="median trial: actions", title_fontsize=6)
+    return _save(fig, out)

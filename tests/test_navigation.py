@@ -336,6 +336,37 @@ def test_navigate_writes_trial_file(tmp_path, monkeypatch, caplog):
     assert len(logged) == 2 and len(logged[-1].split(":")[1].split()) == res.n_actions
 
 
+
+def test_median_trial_and_paths_figure(tmp_path, monkeypatch):
+    h5 = pytest.importorskip("daqd.h5")
+    pd = pytest.importorskip("pandas")
+    from daqd import aggregate, plots
+    from daqd.navigation import rte
+
+    trials = pd.DataFrame({"seed": [0, 1, 2, 3], "actions": [30, 12, 14, 9], "success": [False, True, True, True]})
+    assert plots.median_trial(trials).seed == 1  # median 13: 12 and 14 tie, lower seed wins
+    assert plots.median_trial(trials[trials.seed != 3]).seed == 2  # median 14
+
+    genotypes, desc, outcome = straight_repertoire()
+    m = len(genotypes)
+    run = tmp_path / "run.h5"
+    archive = {"genotypes": genotypes, "descriptors": desc, "fitness": np.zeros(m), "outcome": outcome, "disagreement": np.zeros(m)}
+    h5.write_file(run, "daqd.run", {"archive": archive}, attrs={"task": "omni", "algo": "daqd", "n_evals": 100}, config={}, seed=0)
+    monkeypatch.setattr(rte, "_default_sim", _fake_factory(outcome))
+    outs = []
+    for seed in (0, 1):
+        outs.append(tmp_path / "results" / f"trial{seed}.h5")
+        rte.navigate(str(run), config={"maze": "open", "max_actions": 20, "mcts": {"trees": 1, "iterations": 200}},
+                     seed=seed, out=outs[-1], damage="none", progress=False)
+    # sources relative to the workflow directory (the CSV's parent's parent), not the cwd
+    monkeypatch.chdir(tmp_path)
+    csv = tmp_path / "results" / "navigation.csv"
+    aggregate.write_navigation([o.relative_to(tmp_path) for o in outs], csv)
+    monkeypatch.chdir(tmp_path / "results")
+    png = plots.navigation_paths(csv, tmp_path / "paths.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 @pytest.mark.slow
 def test_trial_in_pybullet_intact_and_damaged():
     pytest.importorskip("pybullet")

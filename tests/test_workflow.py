@@ -125,6 +125,7 @@ def expected_jobs(config: dict) -> dict[str, int]:
         "plot_sample_efficiency": 1,
         "plot_repertoire": 1,
         "plot_navigation": 1,
+        "plot_navigation_paths": 1,
         "all": 1,
     }
 
@@ -362,12 +363,13 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
 
     with open(wf / "daqd/plots.py", "a") as f:
         f.write("\n# edited\n")
-    assert dry_run(wf, *cf) == {"plot_sample_efficiency": 1, "plot_repertoire": 1, "plot_navigation": 1, "all": 1}
+    assert dry_run(wf, *cf) == {"plot_sample_efficiency": 1, "plot_repertoire": 1, "plot_navigation": 1,
+                                "plot_navigation_paths": 1, "all": 1}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/navigation/__init__.py", "a") as f:
         f.write("\n# edited\n")
-    assert dry_run(wf, *cf) == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "all")}
+    assert dry_run(wf, *cf) == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/models/ensemble.py", "a") as f:
@@ -390,7 +392,7 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
 
     # navigation hyperparameters: the trials and what is drawn from them
     nav = with_override("nav.yaml", {"navigation": {"trial": {"max_actions": 4}}})
-    assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "all")}
+    assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
     # the M-QD surrogate: the M-QD run and Fig. 3 only
     assert with_override("direct.yaml", {"direct": {"hidden": 8}}) == {
         "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "all": 1,
@@ -470,7 +472,7 @@ def test_smoke_artefacts(smoke):
     for csv in ("sample_efficiency", "navigation"):
         assert len(pd.read_csv(smoke / f"results/{csv}.csv")) > 0
     assert len(pd.read_csv(smoke / "results/navigation.csv")) == expected_jobs(merged_config(SMOKE))["navigate"]
-    for png in ("sample_efficiency", "repertoire_omni", "navigation"):
+    for png in ("sample_efficiency", "repertoire_omni", "navigation", "navigation_paths"):
         assert (smoke / f"results/figures/{png}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for rule in ("discover", "transfer", "navigate"):
         assert list((smoke / "benchmarks" / rule).glob("*.tsv")), rule
@@ -488,7 +490,7 @@ def test_smoke_params_change_reruns_only_its_stage(smoke):
     override = write_yaml(smoke / "nav.yaml", {"navigation": {"trial": {"max_actions": 2}}})
     counts = dry_run(smoke, "--configfile", SMOKE, override)
     full = expected_jobs(merged_config(SMOKE))
-    assert counts == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "all")}
+    assert counts == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
     summary = snakemake(smoke, "--summary", "--configfile", SMOKE, override).stdout
     trial = next(l for l in summary.splitlines() if l.startswith("results/navigation/daqd/none/sim/seed0/"))
     assert "params changed" in trial

@@ -123,3 +123,25 @@ rule plot_navigation:
     threads: 1
     shell:
         "daqd plot navigation --csv {input.csv} --out {output.png} > {log} 2>&1"
+
+
+rule plot_navigation_paths:
+    """Fig. 5B: the median trial of each repertoire drawn in the maze."""
+    input:
+        csv="results/navigation.csv",
+        trials=navigation_trials(),
+        code=stage_sources("plot_paths"),
+    output:
+        png=report(
+            "results/figures/navigation_paths.png",
+            caption="../report/navigation_paths.rst",
+            category="Fig. 5: navigation",
+        ),
+    log:
+        "logs/plot/navigation_paths.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot navigation-paths --csv {input.csv} --out {output.png} > {log} 2>&1"

@@ -105,6 +105,7 @@ STAGE_SOURCES = {
     "aggregate": CORE + ("aggregate.py",),
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
     "plot": CORE + ("plots.py",),
+    "plot_paths": CORE + ("plots.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
 }
 UNTRACKED_SOURCES = ("cli.py", "inspect.py", "benchmarks")
 

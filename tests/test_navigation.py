@@ -307,18 +307,25 @@ def test_trial_stops_on_collision():
     assert res.contact[-1] and res.collisions == 1 and res.contacts == 1
 
 
+def _straight_run_file(path, algo):
+    """A run file holding :func:`straight_repertoire` as its archive."""
+    from daqd import h5
+
+    genotypes, desc, outcome = straight_repertoire()
+    m = len(genotypes)
+    archive = {"genotypes": genotypes, "descriptors": desc, "fitness": np.zeros(m), "outcome": outcome, "disagreement": np.zeros(m)}
+    h5.write_file(path, "daqd.run", {"archive": archive}, attrs={"task": "omni", "algo": algo, "n_evals": 100}, config={}, seed=0)
+    return path
+
+
 def test_navigate_writes_trial_file(tmp_path, monkeypatch, caplog):
     h5 = pytest.importorskip("daqd.h5")
     from daqd import aggregate
     from daqd.navigation import rte
 
     caplog.set_level("INFO", logger=rte.__name__)
-    genotypes, desc, outcome = straight_repertoire()
-    m = len(genotypes)
-    run = tmp_path / "run.h5"
-    archive = {"genotypes": genotypes, "descriptors": desc, "fitness": np.zeros(m), "outcome": outcome, "disagreement": np.zeros(m)}
-    h5.write_file(run, "daqd.run", {"archive": archive}, attrs={"task": "omni", "algo": "qd", "n_evals": 100}, config={}, seed=0)
-    monkeypatch.setattr(rte, "_default_sim", _fake_factory(outcome))
+    run = _straight_run_file(tmp_path / "run.h5", "qd")
+    monkeypatch.setattr(rte, "_default_sim", _fake_factory(straight_repertoire()[2]))
     out = tmp_path / "trial.h5"
     res = rte.navigate(str(run), config={"maze": "open", "max_actions": 20, "mcts": {"trees": 1, "iterations": 300}}, seed=1, out=out, damage="none", progress=False)
     content = h5.read_file(out, "daqd.navigation_trial")
@@ -336,9 +343,7 @@ def test_navigate_writes_trial_file(tmp_path, monkeypatch, caplog):
     assert len(logged) == 2 and len(logged[-1].split(":")[1].split()) == res.n_actions
 
 
-
 def test_median_trial_and_paths_figure(tmp_path, monkeypatch):
-    h5 = pytest.importorskip("daqd.h5")
     pd = pytest.importorskip("pandas")
     from daqd import aggregate, plots
     from daqd.navigation import rte
@@ -347,12 +352,8 @@ def test_median_trial_and_paths_figure(tmp_path, monkeypatch):
     assert plots.median_trial(trials).seed == 1  # median 13: 12 and 14 tie, lower seed wins
     assert plots.median_trial(trials[trials.seed != 3]).seed == 2  # median 14
 
-    genotypes, desc, outcome = straight_repertoire()
-    m = len(genotypes)
-    run = tmp_path / "run.h5"
-    archive = {"genotypes": genotypes, "descriptors": desc, "fitness": np.zeros(m), "outcome": outcome, "disagreement": np.zeros(m)}
-    h5.write_file(run, "daqd.run", {"archive": archive}, attrs={"task": "omni", "algo": "daqd", "n_evals": 100}, config={}, seed=0)
-    monkeypatch.setattr(rte, "_default_sim", _fake_factory(outcome))
+    run = _straight_run_file(tmp_path / "run.h5", "daqd")
+    monkeypatch.setattr(rte, "_default_sim", _fake_factory(straight_repertoire()[2]))
     outs = []
     for seed in (0, 1):
         outs.append(tmp_path / "results" / f"trial{seed}.h5")

@@ -159,8 +159,10 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
 
 # --- navigation -------------------------------------------------------------------
 
-NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "actions", "collisions",
-                      "final_distance", "source"]
+# termination says why a trial ended (goal, collision, out_of_map, cap); contacts counts
+# physical leg-post contacts, which fail a trial only with failure_on: contact
+NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "termination", "actions", "collisions",
+                      "contacts", "final_distance", "repertoire_size", "source"]
 
 
 def navigation(trials) -> pd.DataFrame:

@@ -334,6 +334,7 @@ def test_navigate_writes_trial_file(tmp_path, monkeypatch, caplog):
     row = df.iloc[0]
     assert row.repertoire == "qd_upper" and row.damage == "none" and row.world == "sim"
     assert bool(row.success) == res.success and row.actions == res.n_actions
+    assert row.termination == res.termination and row.contacts == res.contacts and row.repertoire_size == 32
     # same inputs, same bytes
     out2 = tmp_path / "trial2.h5"
     rte.navigate(str(run), config={"maze": "open", "max_actions": 20, "mcts": {"trees": 1, "iterations": 300}}, seed=1, out=out2, damage="none", progress=False)

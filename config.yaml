@@ -80,5 +80,5 @@ navigation:
   damages: [none, 1]   # `none` or the index (0-5) of a removed leg; leg 1 = middle right
   worlds: [sim, reality-gap]
   trial:               # NavigationConfig of daqd.navigation (sim: the shared `sim` above)
-    max_actions: 100   # RTE's cap; a trial is ~0.2 s per action on one core, so the cap costs little
+    max_actions: 100   # RTE's cap; ~0.2 s per action (4 s of skill in pybullet + planning): cheap
     mcts: {trees: 4, iterations: 5000}   # the paper's planner: 0.06 s per action (daqd bench plan)

@@ -3,6 +3,7 @@ navigation-trial file, and the file it came from is listed beside it."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +106,8 @@ def write_table1(transfers, qd_equivalent, qd_upper, out) -> pd.DataFrame:
 # --- sample efficiency ------------------------------------------------------------
 
 EFFICIENCY_METRICS = ("size", "qd_score", "coverage", "max_fitness")
+#: what a run holds before its first iteration: an empty archive (max_fitness: none)
+EMPTY_ARCHIVE = {"size": 0.0, "qd_score": 0.0, "coverage": 0.0, "max_fitness": np.nan}
 
 
 def sample_efficiency_long(runs) -> pd.DataFrame:
@@ -134,14 +137,17 @@ def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
         for _, run in group.groupby("seed"):
             run = run.sort_values("n_evals")
             idx = np.searchsorted(run.n_evals.to_numpy(), grid, side="right") - 1
-            vals = {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], np.nan) for k in EFFICIENCY_METRICS}
+            vals = {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], EMPTY_ARCHIVE[k]) for k in EFFICIENCY_METRICS}
             per_seed.append(vals)
         row = {"algorithm": algo, "n_evals": grid, "n_seeds": len(per_seed)}
         for k in EFFICIENCY_METRICS:
             stack = np.stack([v[k] for v in per_seed])
-            row[f"{k}_median"] = np.nanmedian(stack, axis=0)
-            row[f"{k}_q25"] = np.nanpercentile(stack, 25, axis=0)
-            row[f"{k}_q75"] = np.nanpercentile(stack, 75, axis=0)
+            # max_fitness is NaN wherever no seed has evaluated anything yet: NaN, not a warning
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", "All-NaN slice", RuntimeWarning)
+                row[f"{k}_median"] = np.nanmedian(stack, axis=0)
+                row[f"{k}_q25"] = np.nanpercentile(stack, 25, axis=0)
+                row[f"{k}_q75"] = np.nanpercentile(stack, 75, axis=0)
         out.append(pd.DataFrame(row))
     return pd.concat(out, ignore_index=True)
 
@@ -152,7 +158,9 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
     table = sample_efficiency(long)
     out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(out, index=False)
-    final = long.sort_values("n_evals").groupby(["algorithm", "seed"]).tail(1)
+    # each run's last row, listed by algorithm then seed (not in the order Snakemake passed the runs)
+    final = long.sort_values("n_evals", kind="stable").groupby(["algorithm", "seed"]).tail(1)
+    final = final.sort_values(["algorithm", "seed"], kind="stable")
     final.to_csv(out.with_name(out.stem + "_final.csv"), index=False)
     return table
 

@@ -130,3 +130,18 @@ def test_sample_efficiency_is_a_step_function_over_seeds(tmp_path):
     final = long[long.n_evals == 900]["size"]
     assert at.loc[900, "size_median"] == np.median(final)
     assert (table.size_q25 <= table.size_median).all() and (table.size_median <= table.size_q75).all()
+    # before the first iteration every archive is empty
+    early = sample_efficiency(long, points=90).set_index("n_evals").loc[50]
+    assert early.size_median == 0 and early.qd_score_q75 == 0 and np.isnan(early.max_fitness_median)
+
+
+def test_final_rows_are_listed_by_algorithm_then_seed(tmp_path):
+    from daqd.aggregate import write_sample_efficiency
+
+    # runs of different lengths, handed over in no particular order
+    specs = [("random", 1, 500), ("qd", 2, 300), ("qd", 0, 500), ("random", 0, 300), ("qd", 1, 400)]
+    paths = [write_run(tmp_path / f"{a}/seed{s}/run.h5", small_run(s, b, algo=a), {}) for a, s, b in specs]
+    write_sample_efficiency(paths, tmp_path / "se.csv")
+    final = pd.read_csv(tmp_path / "se_final.csv")
+    assert list(zip(final.algorithm, final.seed)) == [("qd", 0), ("qd", 1), ("qd", 2), ("random", 0), ("random", 1)]
+    assert list(final.n_evals) == [500, 400, 300, 300, 500]

@@ -137,6 +137,7 @@ def navigation_paths(csv, out):
         for j, world in enumerate(worlds):
             ax = axes[i][j]
             cell = df[(df.damage.astype(str) == damage) & (df.world == world)]
+            maze = None
             for rep in reps:
                 trials = cell[cell.repertoire == rep]
                 if trials.empty:
@@ -146,21 +147,23 @@ def navigation_paths(csv, out):
                 maze_name = h5.attr_json(content.attrs, "summary")["maze"]
                 if maze_name not in mazes:
                     mazes[maze_name] = load_maze(maze_name)
+                maze = mazes[maze_name]
                 poses = content.data["poses"]
                 ok = bool(row.success)
                 ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=colours[rep],
                         label=f"{REPERTOIRE_LABELS[rep]} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
                 if not ok:
                     ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=colours[rep])
-            maze = mazes.get(maze_name) if mazes else None
-            if maze is not None:
-                for x, y, r in maze.obstacles:
-                    ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
-                ax.plot(*maze.start[:2], "k^", ms=7)
-                ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="k", lw=1.2))
-                xmin, xmax, ymin, ymax = maze.bounds
-                ax.set_xlim(xmin, xmax)
-                ax.set_ylim(ymin, ymax)
+            if maze is None:  # no trial in this damage x world combination
+                ax.set_axis_off()
+                continue
+            for x, y, r in maze.obstacles:
+                ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
+            ax.plot(*maze.start[:2], "k^", ms=7)
+            ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="k", lw=1.2))
+            xmin, xmax, ymin, ymax = maze.bounds
+            ax.set_xlim(xmin, xmax)
+            ax.set_ylim(ymin, ymax)
             ax.set_aspect("equal")
             ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
             # below the map, where it hides neither the path nor the goal

@@ -367,6 +367,11 @@ def test_median_trial_and_paths_figure(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path / "results")
     png = plots.navigation_paths(csv, tmp_path / "paths.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a damage x world combination without trials leaves its panel empty, not an error
+    df = pd.read_csv(csv)
+    df.loc[1, ["damage", "world"]] = ["1", "reality-gap"]
+    df.to_csv(csv, index=False)
+    assert plots.navigation_paths(csv, tmp_path / "partial.png").exists()
 
 
 @pytest.mark.slow

@@ -159,8 +159,7 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
     out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(out, index=False)
     # each run's last row, listed by algorithm then seed (not in the order Snakemake passed the runs)
-    final = long.sort_values("n_evals", kind="stable").groupby(["algorithm", "seed"]).tail(1)
-    final = final.sort_values(["algorithm", "seed"], kind="stable")
+    final = long.sort_values(["algorithm", "seed", "n_evals"], kind="stable").groupby(["algorithm", "seed"]).tail(1)
     final.to_csv(out.with_name(out.stem + "_final.csv"), index=False)
     return table
 

@@ -68,35 +68,45 @@ def repertoire(run_path, out):
 
 
 REPERTOIRE_LABELS = {"daqd": "DA-QD@B", "qd": "QD@B", "qd_upper": "QD@upper"}
+REPERTOIRE_COLOURS = {"daqd": COLOURS["daqd"], "qd": COLOURS["qd"], "qd_upper": "tab:green"}
+
+
+def _scenario_panels(df: pd.DataFrame, panel_size: tuple[float, float]):
+    """Fig. 5's layout: one panel per damage (rows, "none" first) x world
+    (columns, "sim" first). Returns the figure, the repertoires present (in
+    label order) and (ax, damage, world, that panel's trials) per panel."""
+    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
+    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
+    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(panel_size[0] * len(worlds), panel_size[1] * len(damages)),
+                             squeeze=False, layout="constrained")
+    panels = [
+        (axes[i][j], damage, world, df[(df.damage.astype(str) == damage) & (df.world == world)])
+        for i, damage in enumerate(damages)
+        for j, world in enumerate(worlds)
+    ]
+    return fig, reps, panels
 
 
 def navigation(csv, out):
     """Fig. 5: actions to reach the goal per repertoire; failed trials are drawn
     as crosses at the action cap and counted in the labels."""
-    df = pd.read_csv(csv)
-    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
-    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
-    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
-    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.4 * len(worlds), 3.2 * len(damages)),
-                             squeeze=False, layout="constrained")
-    for i, damage in enumerate(damages):
-        for j, world in enumerate(worlds):
-            ax = axes[i][j]
-            cell = df[(df.damage.astype(str) == damage) & (df.world == world)]
-            data, labels = [], []
-            for k, rep in enumerate(reps):
-                trials = cell[cell.repertoire == rep]
-                ok = trials[trials.success.astype(bool)]
-                failed = trials[~trials.success.astype(bool)]
-                data.append(ok.actions.to_numpy())
-                labels.append(f"{REPERTOIRE_LABELS[rep]}\n{len(failed)}/{len(trials)} fail")
-                if len(failed):
-                    ax.scatter(np.full(len(failed), k + 1), failed.actions, marker="x", color="tab:red", zorder=3)
-            ax.boxplot(data, showfliers=True)
-            ax.set_xticks(range(1, len(reps) + 1), labels, fontsize=7)
-            ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
-            ax.set_ylabel("actions to goal")
-            ax.grid(alpha=0.3, axis="y")
+    fig, reps, panels = _scenario_panels(pd.read_csv(csv), (3.4, 3.2))
+    for ax, damage, world, cell in panels:
+        data, labels = [], []
+        for k, rep in enumerate(reps):
+            trials = cell[cell.repertoire == rep]
+            ok = trials[trials.success.astype(bool)]
+            failed = trials[~trials.success.astype(bool)]
+            data.append(ok.actions.to_numpy())
+            labels.append(f"{REPERTOIRE_LABELS[rep]}\n{len(failed)}/{len(trials)} fail")
+            if len(failed):
+                ax.scatter(np.full(len(failed), k + 1), failed.actions, marker="x", color="tab:red", zorder=3)
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(reps) + 1), labels, fontsize=7)
+        ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
+        ax.set_ylabel("actions to goal")
+        ax.grid(alpha=0.3, axis="y")
     return _save(fig, out)
 
 
@@ -125,48 +135,39 @@ def navigation_paths(csv, out):
     from daqd.navigation.maze import load_maze
 
     csv = Path(csv)
-    df = pd.read_csv(csv)
-    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
-    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
-    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
-    colours = {"daqd": COLOURS["daqd"], "qd": COLOURS["qd"], "qd_upper": "tab:green"}
-    fig, axes = plt.subplots(len(damages), len(worlds), figsize=(3.8 * len(worlds), 3.4 * len(damages)),
-                             squeeze=False, layout="constrained")
+    fig, reps, panels = _scenario_panels(pd.read_csv(csv), (3.8, 3.4))
     mazes = {}
-    for i, damage in enumerate(damages):
-        for j, world in enumerate(worlds):
-            ax = axes[i][j]
-            cell = df[(df.damage.astype(str) == damage) & (df.world == world)]
-            maze = None
-            for rep in reps:
-                trials = cell[cell.repertoire == rep]
-                if trials.empty:
-                    continue
-                row = median_trial(trials)
-                content = h5.read_file(_trial_path(row.source, csv), "daqd.navigation_trial")
-                maze_name = h5.attr_json(content.attrs, "summary")["maze"]
-                if maze_name not in mazes:
-                    mazes[maze_name] = load_maze(maze_name)
-                maze = mazes[maze_name]
-                poses = content.data["poses"]
-                ok = bool(row.success)
-                ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=colours[rep],
-                        label=f"{REPERTOIRE_LABELS[rep]} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
-                if not ok:
-                    ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=colours[rep])
-            if maze is None:  # no trial in this damage x world combination
-                ax.set_axis_off()
+    for ax, damage, world, cell in panels:
+        maze = None
+        for rep in reps:
+            trials = cell[cell.repertoire == rep]
+            if trials.empty:
                 continue
-            for x, y, r in maze.obstacles:
-                ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
-            ax.plot(*maze.start[:2], "k^", ms=7)
-            ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="k", lw=1.2))
-            xmin, xmax, ymin, ymax = maze.bounds
-            ax.set_xlim(xmin, xmax)
-            ax.set_ylim(ymin, ymax)
-            ax.set_aspect("equal")
-            ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
-            # below the map, where it hides neither the path nor the goal
-            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False,
-                      title="median trial: actions", title_fontsize=6)
+            row = median_trial(trials)
+            content = h5.read_file(_trial_path(row.source, csv), "daqd.navigation_trial")
+            maze_name = h5.attr_json(content.attrs, "summary")["maze"]
+            if maze_name not in mazes:
+                mazes[maze_name] = load_maze(maze_name)
+            maze = mazes[maze_name]
+            poses = content.data["poses"]
+            ok = bool(row.success)
+            ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=REPERTOIRE_COLOURS[rep],
+                    label=f"{REPERTOIRE_LABELS[rep]} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
+            if not ok:
+                ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=REPERTOIRE_COLOURS[rep])
+        if maze is None:  # no trial in this damage x world combination
+            ax.set_axis_off()
+            continue
+        for x, y, r in maze.obstacles:
+            ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
+        ax.plot(*maze.start[:2], "k^", ms=7)
+        ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="k", lw=1.2))
+        xmin, xmax, ymin, ymax = maze.bounds
+        ax.set_xlim(xmin, xmax)
+        ax.set_ylim(ymin, ymax)
+        ax.set_aspect("equal")
+        ax.set_title(f"damage: {damage}, world: {world}", fontsize=9)
+        # below the map, where it hides neither the path nor the goal
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False,
+                  title="median trial: actions", title_fontsize=6)
     return _save(fig, out)

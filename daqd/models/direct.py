@@ -7,7 +7,6 @@ inputs and outputs standardised by the statistics of the data of each fit.
 
 from __future__ import annotations
 
-
 import numpy as np
 import torch
 import torch.nn.functional as F

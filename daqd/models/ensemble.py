@@ -9,7 +9,6 @@ refitted by :func:`daqd.models.training.train` on the whole replay buffer.
 
 from __future__ import annotations
 
-
 import numpy as np
 import torch
 import torch.nn.functional as F

@@ -33,10 +33,10 @@ rule all:
     default_target: True
     localrule: True
     input:
-        "results/table1.csv",
-        "results/sample_efficiency.csv",
-        "results/navigation.csv",
-        "results/figures/sample_efficiency.png",
-        "results/figures/repertoire_omni.png",
-        "results/figures/navigation.png",
-        "results/figures/navigation_paths.png",
+        rules.table1.output.csv,
+        rules.sample_efficiency.output.csv,
+        rules.navigation_table.output.csv,
+        rules.plot_sample_efficiency.output.png,
+        rules.plot_repertoire.output.png,
+        rules.plot_navigation.output.png,
+        rules.plot_navigation_paths.output.png,

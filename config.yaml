@@ -22,14 +22,16 @@ workers: 2
 # SimConfig of daqd.hexapod.sim, shared by every stage that runs the simulator.
 sim: {}
 
-# Per-task unstructured archive (l, eps, k), as in the authors' run scripts.
+# Per-task unstructured archive (l, eps, k). Empty: the package's values, which are the
+# authors' (l = 0.015 for omni, 0.2 for forward; eps 0.1; k 15); the generated schema
+# workflow/schemas/config.schema.yaml lists every key with its default and range.
 tasks:
   omni:
-    archive: {l: 0.015, eps: 0.1, k: 15}
+    archive: {}
   forward:
-    archive: {l: 0.2, eps: 0.1, k: 15}
+    archive: {}
 
-# The discovery loop shared by random / qd / mqd / daqd and by QD in imagination.
+# The discovery loop shared by every algorithm (daqd/algorithms.py) and by QD in imagination.
 discovery:
   init_batch: 100             # random genotypes per initial batch ...
   init_threshold: 15          # ... while the archive holds <= this many
@@ -64,6 +66,7 @@ sample_efficiency:
     qd: 10000          # also the QD@upper repertoire of the navigation experiment
     mqd: 5000
     daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+    map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
 
 # Table I (paper V-C): the DA-QD omni model reused on the forward task.

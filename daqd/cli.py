@@ -72,10 +72,10 @@ def _threads(n: int):
 
 
 def cmd_discover(args):
+    from daqd.algorithms import get_algorithm
     from daqd.experiment import DiscoverStage, discover
-    from daqd.config import from_dict
 
-    stage = from_dict(DiscoverStage, _stage_config(args))
+    stage = DiscoverStage(_stage_config(args))
     budget = args.budget
     if args.budget_from:
         from daqd.transfer import imagined_archive_size
@@ -84,7 +84,7 @@ def cmd_discover(args):
         logging.info("budget from %s: %d evaluations", args.budget_from, budget)
     if budget is None:
         raise SystemExit("daqd discover: give --budget N or --budget-from TRANSFER.h5")
-    if args.algo in ("daqd", "mqd"):
+    if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
         args.task, args.algo, budget, args.seed, args.out, stage=stage, snapshots=args.snapshots,
@@ -94,19 +94,28 @@ def cmd_discover(args):
     print(args.out)
 
 
+def _algorithm_help() -> str:
+    from daqd.algorithms import ALGORITHMS
+
+    return "; ".join(f"{a.name}: {a.help}" for a in ALGORITHMS.values())
+
+
 def _add_discover(sub):
+    from daqd.algorithms import ALGORITHMS
+
     p = sub.add_parser(
         "discover",
-        help="learn a repertoire with random search, QD, M-QD or DA-QD",
+        help=f"learn a repertoire ({', '.join(a.label for a in ALGORITHMS.values())})",
         description=(
             "Learn a skill repertoire in the pybullet hexapod. Budgets count real (simulator) "
             "evaluations. A killed run started again with the same arguments resumes from its "
             "checkpoint (OUT's stem + .ckpt.h5) and ends with the same file."
         ),
     )
-    p.add_argument("--task", choices=["omni", "forward"], default="omni", help="skill space (default omni)")
-    p.add_argument("--algo", choices=["random", "qd", "mqd", "daqd"], required=True,
-                   help="random search, vanilla QD, M-QD (direct surrogate) or DA-QD (dynamics model)")
+    from daqd.tasks import TASKS
+
+    p.add_argument("--task", choices=list(TASKS), default="omni", help="skill space (default omni)")
+    p.add_argument("--algo", choices=list(ALGORITHMS), required=True, help=_algorithm_help())
     p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
     p.add_argument("--budget-from", metavar="TRANSFER.h5",
                    help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
@@ -116,7 +125,8 @@ def _add_discover(sub):
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                    help="also store the archive at these evaluation counts, e.g. 5000,50000")
-    p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model)")
+    p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
+                                        "M-QD and DA-QD runs also keep their prediction records in OUT")
     p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
                    help="seconds between resume checkpoints (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

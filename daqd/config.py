@@ -108,3 +108,119 @@ def require(condition: bool, message: str):
     """Range checks in ``__post_init__``: raise ConfigError(message) unless condition."""
     if not condition:
         raise ConfigError(message)
+
+
+# --- bounds written once: checked here and exported to the workflow's JSON schema --------
+
+
+def param(default, *, ge=None, gt=None, le=None, lt=None, item_ge=None, item_gt=None,
+          min_items=None, doc: str = ""):
+    """A config field with its range: ``ge``/``gt``/``le``/``lt`` bound a number,
+    ``item_ge``/``item_gt``/``min_items`` a tuple of numbers; ``doc`` says what it is.
+
+    :func:`check_bounds` enforces the range in ``__post_init__`` and
+    :func:`dataclass_schema` writes the same range into the JSON schema, so the
+    package and ``workflow/schemas/config.schema.yaml`` cannot disagree.
+    """
+    bounds = {k: v for k, v in dict(ge=ge, gt=gt, le=le, lt=lt, item_ge=item_ge, item_gt=item_gt,
+                                    min_items=min_items).items() if v is not None}
+    return dataclasses.field(default=default, metadata={"bounds": bounds, "doc": doc})
+
+
+def _range_text(b: dict) -> str:
+    lo = ("[", b["ge"]) if "ge" in b else ("(", b["gt"]) if "gt" in b else None
+    hi = (b["le"], "]") if "le" in b else (b["lt"], ")") if "lt" in b else None
+    if lo and hi:
+        return f"in {lo[0]}{lo[1]}, {hi[0]}{hi[1]}"
+    if lo:
+        return f"{'>=' if lo[0] == '[' else '>'} {lo[1]}"
+    if hi:
+        return f"{'<=' if hi[1] == ']' else '<'} {hi[0]}"
+    return ""
+
+
+def _within(value, b: dict) -> bool:
+    return not (
+        ("ge" in b and not value >= b["ge"])
+        or ("gt" in b and not value > b["gt"])
+        or ("le" in b and not value <= b["le"])
+        or ("lt" in b and not value < b["lt"])
+    )
+
+
+def check_bounds(obj, section: str) -> None:
+    """Raise :class:`ConfigError` naming ``section.field`` for every field of
+    ``obj`` outside the range its :func:`param` declares."""
+    for f in dataclasses.fields(obj):
+        b = f.metadata.get("bounds")
+        if not b:
+            continue
+        value = getattr(obj, f.name)
+        name = f"{section}.{f.name}" if section else f.name
+        if value is None:
+            continue
+        if isinstance(value, (tuple, list)):
+            if "min_items" in b and len(value) < b["min_items"]:
+                raise ConfigError(f"{name} needs at least {b['min_items']} value(s), got {list(value)}")
+            items = {k.removeprefix("item_"): v for k, v in b.items() if k.startswith("item_")}
+            bad = [v for v in value if not _within(v, items)]
+            if bad:
+                raise ConfigError(f"{name} values must be {_range_text(items)}, got {list(value)}")
+        elif not _within(value, b):
+            raise ConfigError(f"{name} must be {_range_text(b)}, got {value!r}")
+
+
+_JSON_BOUNDS = {"ge": "minimum", "gt": "exclusiveMinimum", "le": "maximum", "lt": "exclusiveMaximum"}
+
+
+def _type_schema(tp) -> dict:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return dataclass_schema(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        inner = _type_schema(args[0]) if len(args) == 1 else {"anyOf": [_type_schema(a) for a in args]}
+        return {"oneOf": [inner, {"type": "null"}]} if type(None) in typing.get_args(tp) else inner
+    if origin is typing.Literal:
+        return {"enum": list(typing.get_args(tp))}
+    if origin in (tuple, list):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        return {"type": "array", "items": _type_schema(args[0]) if args else {}}
+    return {bool: {"type": "boolean"}, int: {"type": "integer"}, float: {"type": "number"},
+            str: {"type": "string"}}.get(tp, {})
+
+
+def dataclass_schema(cls, description: str | None = None) -> dict:
+    """JSON schema of config dataclass ``cls``: closed mapping, one property per
+    field with its type, range (from :func:`param`), default and doc."""
+    hints = typing.get_type_hints(cls)
+    props = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        prop = _type_schema(hints[f.name])
+        b = f.metadata.get("bounds", {})
+        target = prop
+        if "oneOf" in prop and prop["oneOf"][-1] == {"type": "null"}:
+            target = prop["oneOf"][0]
+        for key, json_key in _JSON_BOUNDS.items():
+            if key in b:
+                target[json_key] = b[key]
+        if target.get("type") == "array":
+            if "min_items" in b:
+                target["minItems"] = b["min_items"]
+            for key, json_key in _JSON_BOUNDS.items():
+                if f"item_{key}" in b:
+                    target["items"][json_key] = b[f"item_{key}"]
+        if f.metadata.get("doc"):
+            prop = {"description": f.metadata["doc"], **prop}
+        if f.default is not dataclasses.MISSING and not dataclasses.is_dataclass(f.default):
+            default = f.default
+            prop["default"] = list(default) if isinstance(default, tuple) else default
+        props[f.name] = prop
+    doc = description if description is not None else (cls.__doc__ or "").strip().split("\n\n")[0]
+    schema = {"type": "object", "additionalProperties": False}
+    if doc:
+        schema = {"description": " ".join(doc.split()), **schema}
+    schema["properties"] = props
+    return schema

@@ -18,11 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from daqd import h5
-from daqd.config import canonical_json, from_dict
-from daqd.hexapod.sim import SimConfig
-from daqd.models.config import DirectConfig, EnsembleConfig, TrainingConfig
-from daqd.qd.archive import ArchiveConfig
-from daqd.qd.discovery import ALGORITHMS, METRIC_COLUMNS, Discovery, DiscoveryConfig, archive_arrays
+from daqd.algorithms import ALGORITHMS, get_algorithm, typed_sections
+from daqd.config import canonical_json
+from daqd.qd.discovery import METRIC_COLUMNS, Discovery, archive_arrays
+from daqd.qd.emitters import SOURCES
 from daqd.tasks import get_task
 
 log = logging.getLogger(__name__)
@@ -33,44 +32,37 @@ LOG_EVERY_S = 30.0
 
 @dataclass(frozen=True)
 class DiscoverStage:
-    """Every hyperparameter of one discovery run (the ``--config-json`` subtree)."""
+    """Every hyperparameter of one discovery run (the ``--config-json`` mapping):
+    section name -> mapping, sections as in ``daqd.algorithms.CONFIG_SECTIONS``."""
 
-    sim: dict = field(default_factory=dict)
-    archive: dict = field(default_factory=dict)
-    discovery: dict = field(default_factory=dict)
-    ensemble: dict = field(default_factory=dict)
-    training: dict = field(default_factory=dict)
-    direct: dict = field(default_factory=dict)
+    sections: dict = field(default_factory=dict)
 
-    def typed(self, task_name: str) -> dict:
-        """Validated dataclasses; archive defaults depend on the task (l)."""
-        task = get_task(task_name)
-        return {
-            "sim": from_dict(SimConfig, self.sim, "sim"),
-            "archive": from_dict(ArchiveConfig, {"l": task.archive_l, **self.archive}, "archive"),
-            "discovery": from_dict(DiscoveryConfig, self.discovery, "discovery"),
-            "ensemble": from_dict(EnsembleConfig, self.ensemble, "ensemble"),
-            "training": from_dict(TrainingConfig, self.training, "training"),
-            "direct": from_dict(DirectConfig, self.direct, "direct"),
-        }
+    def __post_init__(self):
+        from daqd.config import ConfigError
 
+        if not isinstance(self.sections, dict):
+            raise ConfigError("the discovery stage config must be a mapping of sections")
+        bad = [k for k, v in self.sections.items() if v is not None and not isinstance(v, dict)]
+        if bad:
+            raise ConfigError(f"config section{'s' if len(bad) > 1 else ''} {bad} must be mappings")
 
-MODEL_SECTIONS = {"daqd": ("ensemble", "training"), "mqd": ("direct",)}
+    def typed(self, task_name: str, algo: str) -> dict:
+        """Validated dataclasses of the sections ``algo`` reads; the archive's l
+        defaults to the task's."""
+        return typed_sections(algo, get_task(task_name), self.sections)
 
 
 def resolved_config(task: str, algo: str, budget: int, seed: int, snapshots, typed: dict) -> dict:
     """The complete configuration recorded in the run file (defaults filled in);
-    ``typed`` is :meth:`DiscoverStage.typed`."""
-    # only the sections this algorithm reads, so that a run file never records
-    # (possibly stale) defaults of a model it did not use
-    used = {"sim", "archive", "discovery"} | set(MODEL_SECTIONS.get(algo, ()))
+    ``typed`` holds only the sections this algorithm reads, so that a run file
+    never records (possibly stale) defaults of a model it did not use."""
     return {
         "task": task,
         "algo": algo,
         "budget": int(budget),
         "seed": int(seed),
         "snapshots": sorted(int(s) for s in snapshots),
-        **{k: dataclasses.asdict(v) for k, v in typed.items() if k in used},
+        **{k: dataclasses.asdict(v) for k, v in typed.items()},
     }
 
 
@@ -78,19 +70,17 @@ def checkpoint_path(out: Path) -> Path:
     return out.with_name(out.stem + ".ckpt.h5")
 
 
-def build_surrogate(algo: str, task, typed: dict, start_state: np.ndarray, seed: int):
-    if algo == "daqd":
-        from daqd.models.surrogates import DynamicsSurrogate
-
-        return DynamicsSurrogate(
-            task, start_state, typed["ensemble"], typed["training"],
-            aggregate=typed["discovery"].aggregate, seed=seed,
-        )
-    if algo == "mqd":
-        from daqd.models.surrogates import DirectSurrogate
-
-        return DirectSurrogate(task, typed["direct"], seed=seed)
-    return None
+def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, seed: int, budget: int,
+              snapshot_at=()) -> Discovery:
+    """The loop of algorithm ``algo`` with the parts its registry entry names."""
+    spec = get_algorithm(algo)
+    task = get_task(task_name)
+    surrogate = spec.make_surrogate(task, typed, start_state, seed) if spec.model_based else None
+    return Discovery(
+        task=task, evaluate=evaluate, archive=spec.make_archive(task, typed),
+        emitter=spec.make_emitter(typed, surrogate), cfg=typed["discovery"], seed=seed, budget=budget,
+        surrogate=surrogate, snapshot_at=tuple(snapshot_at), algo=algo,
+    )
 
 
 def _save_checkpoint(path: Path, run: Discovery, key: str):
@@ -129,24 +119,20 @@ def discover(
     """Run one discovery stage and write ``out`` (and ``model_out`` for DA-QD)."""
     from daqd.hexapod.evaluator import Evaluator
 
-    if algo not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algo!r}; choose one of {list(ALGORITHMS)}")
-    if model_out is not None and algo != "daqd":
-        raise ValueError("--model-out is only meaningful for --algo daqd (the dynamics model)")
+    spec = get_algorithm(algo)
+    if model_out is not None and not spec.writes_model:
+        writers = [a.name for a in ALGORITHMS.values() if a.writes_model]
+        raise ValueError(f"--model-out is only meaningful for --algo {' or '.join(writers)} (the dynamics model)")
     out = Path(out)
-    typed = stage.typed(task)
+    typed = stage.typed(task, algo)
     config = resolved_config(task, algo, budget, seed, snapshots, typed)
     key = canonical_json(config)
     ckpt = checkpoint_path(out)
-    task_obj = get_task(task)
 
     with Evaluator(workers=workers, config=typed["sim"]) as evaluator:
-        surrogate = build_surrogate(algo, task_obj, typed, evaluator.start_state, seed)
-        run = Discovery(
-            task=task_obj, algo=algo, evaluate=evaluator.evaluate, archive_cfg=typed["archive"],
-            cfg=typed["discovery"], seed=seed, budget=budget, surrogate=surrogate,
-            snapshot_at=tuple(config["snapshots"]),
-        )
+        run = build_run(algo, task, typed, evaluate=evaluator.evaluate, start_state=evaluator.start_state,
+                        seed=seed, budget=budget, snapshot_at=config["snapshots"])
+        surrogate = run.surrogate
         state = _load_checkpoint(ckpt, key)
         if state is not None:
             run.load_state(state)
@@ -158,7 +144,7 @@ def discover(
             before = run.n_evals
             row = run.step()
             if model_out is not None and run.n_evals in run.snapshot_at and run.n_evals != before:
-                model_snapshots[run.n_evals] = surrogate.model.state()
+                model_snapshots[run.n_evals] = surrogate.model_state()
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
             if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
@@ -186,7 +172,7 @@ def _progress(enabled: bool, total: int, initial: int, algo: str):
 
 def _postfix(row: dict, algo: str) -> dict:
     post = {"size": row["size"], "qd": f"{row['qd_score']:.1f}"}
-    if algo in ("mqd", "daqd"):
+    if get_algorithm(algo).model_based:
         post.update(imagined=row["n_model_evals"], img_size=row["imagined_size"])
         if np.isfinite(row["holdout_loss"]):
             post["holdout"] = f"{row['holdout_loss']:.3g}"
@@ -199,6 +185,8 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
         "snapshots": {f"eval_{k}": v for k, v in sorted(run.snapshots.items())},
         "metrics": run.metrics_table(),
     }
+    if run.surrogate is not None:
+        arrays["predictions"] = run.predictions_table()
     attrs = {
         "task": run.task.name,
         "algo": run.algo,
@@ -208,6 +196,7 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
         "iterations": run.iteration,
         "snapshot_evals": sorted(run.snapshots),
         "metric_columns": list(METRIC_COLUMNS),
+        "sources": list(SOURCES),
     }
     return h5.write_file(out, "daqd.run", arrays, attrs=attrs, config=config, seed=run.seed)
 
@@ -216,11 +205,7 @@ def write_model(path, surrogate, config: dict, seed: int, snapshots: dict | None
     """The dynamics-model file: weights, normaliser, architecture, start state,
     training history, and the model as it stood at each snapshot count."""
     summary = surrogate.summary()
-    arrays = {
-        "model": surrogate.model.state(),
-        "start_state": np.asarray(surrogate.start_state, np.float64),
-        "training_history": surrogate.log.state(),
-    }
+    arrays = surrogate.model_arrays()
     if snapshots:
         arrays["snapshots"] = {f"eval_{k}": v for k, v in sorted(snapshots.items())}
     attrs = {

@@ -27,11 +27,13 @@ import numpy as np
 from daqd import __version__
 
 FORMAT_VERSIONS = {
-    "daqd.run": 1,
-    "daqd.dynamics_model": 1,
+    # 2: random streams spawned from SeedSequence(seed); /predictions; metrics column `source`
+    "daqd.run": 2,
+    # 2: weights initialised from the run's own torch stream
+    "daqd.dynamics_model": 2,
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
-    "daqd.checkpoint": 1,
+    "daqd.checkpoint": 2,
 }
 
 

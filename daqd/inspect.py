@@ -13,7 +13,7 @@ def _archive_summary(archive: dict, task_name: str) -> dict:
     from daqd.qd.metrics import repertoire_stats
     from daqd.tasks import get_task
 
-    stats = repertoire_stats(get_task(task_name), archive["descriptors"], archive["fitness"])
+    stats = repertoire_stats(get_task(task_name), archive)
     return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in stats.items()}
 
 
@@ -55,9 +55,16 @@ def _run(c: h5.H5Contents) -> dict:
     if metrics:
         last = {k: float(v[-1]) for k, v in metrics.items() if len(v)}
         info["metrics"] = {"rows": int(len(next(iter(metrics.values())))), "columns": sorted(metrics), "last": last}
-        if a["algo"] in ("mqd", "daqd"):
+        from daqd.algorithms import ALGORITHMS
+
+        if a["algo"] in ALGORITHMS and ALGORITHMS[a["algo"]].model_based:
             info["metrics"]["true_pos_total"] = int(np.sum(metrics["true_pos"]))
             info["metrics"]["false_pos_total"] = int(np.sum(metrics["false_pos"]))
+    if "predictions" in c.data:
+        from daqd.accuracy import per_training_call
+
+        l = (c.config.get("archive") or {}).get("l")
+        info["predictions"] = per_training_call(c.data["predictions"], l)
     return info
 
 

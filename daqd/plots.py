@@ -12,8 +12,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-LABELS = {"random": "Random", "qd": "QD", "mqd": "M-QD", "daqd": "DA-QD"}
-COLOURS = {"random": "tab:gray", "qd": "tab:blue", "mqd": "tab:orange", "daqd": "tab:red"}
+from daqd.algorithms import ALGORITHMS  # noqa: E402
+
+LABELS = {name: a.label for name, a in ALGORITHMS.items()}
+COLOURS = {name: a.colour for name, a in ALGORITHMS.items()}
 
 
 def _save(fig, out):

@@ -69,8 +69,12 @@ class Task:
     descriptor_dim: int
     #: QD-score = sum(1 + f / qd_offset); None where fitness is unbounded below
     qd_offset: float | None
-    #: archive defaults of the authors for this task
+    #: the unstructured archive's novelty distance l of the authors for this task
     archive_l: float
+    #: every descriptor coordinate lies in [descriptor_low, descriptor_high] (the
+    #: omni position is not clipped: a skill beyond +-1.5 m falls outside; grids clip it)
+    descriptor_low: float = 0.0
+    descriptor_high: float = 1.0
 
     def evaluate(self, states) -> tuple[np.ndarray, np.ndarray]:
         return self.descriptor(states), self.fitness(states)

@@ -15,7 +15,7 @@ T = 300
 STATE_DIM = 48
 ACTION_DIM = 18
 
-# State layout (DESIGN.md): [rotvec(3), base_xyz(3) relative to the start,
+# State layout (docs/architecture.md §2): [rotvec(3), base_xyz(3) relative to the start,
 # q(18), ang_vel(3), lin_vel(3), qdot(18)]; joints leg-major [coxa, femur, tibia].
 ROTVEC = slice(0, 3)
 POS = slice(3, 6)

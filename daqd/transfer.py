@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from daqd import h5
-from daqd.config import from_dict, require
-from daqd.qd.archive import ArchiveConfig
-from daqd.qd.discovery import Discovery, DiscoveryConfig, archive_arrays, new_archive
+from daqd.algorithms import get_algorithm, typed_sections
+from daqd.config import require
+from daqd.qd.discovery import Discovery, archive_arrays
 from daqd.tasks import final_outcome, get_task
 from daqd.trajectory import Trajectory
 
@@ -96,18 +96,19 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
     from tqdm.auto import tqdm
 
     from daqd.hexapod.evaluator import Evaluator
-    from daqd.hexapod.sim import SimConfig
 
     task = get_task(TASK)
-    archive_cfg = from_dict(ArchiveConfig, {"l": task.archive_l, **stage.archive}, "archive")
-    loop_cfg = from_dict(DiscoveryConfig, stage.discovery, "discovery")
-    sim_cfg = from_dict(SimConfig, stage.sim, "sim")
+    # the imagined run is QD's loop: QD's sections, QD's parts
+    qd = get_algorithm("qd")
+    typed = typed_sections(qd.name, task, {"sim": stage.sim, "archive": stage.archive, "discovery": stage.discovery})
+    archive_cfg, loop_cfg, sim_cfg = typed["archive"], typed["discovery"], typed["sim"]
     model, start_state, model_file = load_model(model_path)
     imagined_eval = ImaginedEvaluator(model, start_state, loop_cfg.aggregate)
 
     # 1. QD in imagination, model frozen, from random initialisation
-    run = Discovery(task=task, algo="qd", evaluate=imagined_eval, archive_cfg=archive_cfg, cfg=loop_cfg,
-                    seed=seed, budget=imagined)
+    run = Discovery(task=task, evaluate=imagined_eval, archive=qd.make_archive(task, typed),
+                    emitter=qd.make_emitter(typed, None), cfg=loop_cfg,
+                    seed=seed, budget=imagined, algo="qd")
     with tqdm(total=imagined, unit="imagined", desc="imagine forward", disable=not progress) as bar:
         while not run.finished:
             before = run.n_evals
@@ -122,7 +123,7 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
     with Evaluator(workers=workers, config=sim_cfg) as evaluator:
         traj = evaluator.evaluate(imagined_archive["genotypes"])
     real_desc, real_fit = task.evaluate(traj.states)
-    real = new_archive(task, archive_cfg)
+    real = qd.make_archive(task, typed)
     real.add(imagined_archive["genotypes"], real_desc, real_fit,
              extra={"outcome": final_outcome(traj.states), "disagreement": imagined_archive["disagreement"][:, None]})
     real_archive = archive_arrays(real)

@@ -75,5 +75,39 @@ class PerfectSurrogate:
         self.observed = state["observed"]
         self.trainings = list(state["trainings"])
 
+    @property
+    def n_trainings(self):
+        return len(self.trainings)
+
+    def model_state(self):
+        return {"observed": np.int64(self.observed)}
+
+    def model_arrays(self):
+        return {"model": self.model_state()}
+
     def summary(self):
-        return {}
+        return {"kind": "perfect", "architecture": {}, "trainings": len(self.trainings)}
+
+
+def fake_run(algo="qd", budget=1500, seed=0, snapshots=(), cfg=None, surrogate=None, evaluator=None, task="omni",
+             archive=None):
+    """A discovery run of registry entry ``algo`` on the fake robot, with the
+    registry's archive and emitter (a PerfectSurrogate for model-based ones)."""
+    import dataclasses
+
+    from daqd.algorithms import get_algorithm, typed_sections
+    from daqd.qd.discovery import Discovery, DiscoveryConfig
+    from daqd.tasks import get_task
+
+    task = get_task(task)
+    cfg = cfg or DiscoveryConfig()
+    spec = get_algorithm(algo)
+    if spec.model_based and surrogate is None:
+        surrogate = PerfectSurrogate(task, noise=0.01, seed=seed)
+    typed = typed_sections(algo, task, {"archive": archive or {"l": 0.05}, "grid": {"cells": 20},
+                                        "discovery": dataclasses.asdict(cfg)})
+    return Discovery(
+        task=task, evaluate=evaluator or FakeEvaluator(), archive=spec.make_archive(task, typed),
+        emitter=spec.make_emitter(typed, surrogate), cfg=cfg, seed=seed, budget=budget,
+        surrogate=surrogate, snapshot_at=snapshots, algo=algo,
+    )

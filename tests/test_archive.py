@@ -366,7 +366,13 @@ def test_grows_past_its_initial_capacity():
 
 
 def test_config_validation():
-    assert ArchiveConfig() == ArchiveConfig(l=0.015, eps=0.1, k=15)
+    from daqd.tasks import get_task
+
+    # l's one source is the task (the authors' per-task values)
+    assert ArchiveConfig().l is None
+    assert ArchiveConfig().for_task(get_task("omni")) == ArchiveConfig(l=0.015, eps=0.1, k=15)
+    assert ArchiveConfig().for_task(get_task("forward")).l == 0.2
+    assert ArchiveConfig(l=0.05).for_task(get_task("forward")).l == 0.05
     assert from_dict(ArchiveConfig, {"l": 0.2, "k": 10}).k == 10
     for bad in ({"l": 0.0}, {"eps": 1.0}, {"eps": -0.1}, {"k": 0}, {"nov_l": 0.1}):
         with pytest.raises(ConfigError):
@@ -377,3 +383,64 @@ def test_config_validation():
         UnstructuredArchive(0.1, 0.1, 15, 2, 1, extra={"fitness": 1})
     a = UnstructuredArchive.from_config(ArchiveConfig(l=0.2), 6, 36)
     assert a.config.l == 0.2 and a.descriptor_dim == 6 and len(a) == 0
+
+
+# -- the grid archive (MAP-Elites) --------------------------------------------------
+
+
+def test_grid_archive_keeps_the_best_per_cell_in_batch_order():
+    from daqd.qd.grid import GridArchive
+
+    g = GridArchive(0.0, 1.0, 4, 2, 1, extra={"disagreement": 1})
+    d = [[0.1, 0.1], [0.15, 0.2], [0.12, 0.05], [0.9, 0.9], [1.7, -3.0], [np.nan, 0.5]]
+    f = [1.0, 0.5, 2.0, 0.0, 0.3, 9.0]
+    status = g.add(np.arange(6.0)[:, None], d, f, extra={"disagreement": np.arange(6.0)})
+    # cell (0,0): added, rejected (worse), replaced (better); (3,3) added; out of bounds
+    # -> edge cell (3,0); non-finite rejected
+    assert status.tolist() == [1, 0, 2, 1, 1, 0]
+    assert len(g) == 3
+    assert g.fitness.tolist() == [2.0, 0.0, 0.3]
+    assert g.genotypes[:, 0].tolist() == [2.0, 3.0, 4.0]
+    assert g.extra["disagreement"][:, 0].tolist() == [2.0, 3.0, 4.0]
+    # equal fitness does not replace (strictly better only)
+    assert g.add([[9.0]], [[0.1, 0.1]], [2.0]).tolist() == [0]
+    # a brute-force reference: best fitness per cell over everything offered
+    rng = np.random.default_rng(3)
+    ref = GridArchive(0.0, 1.0, 5, 2, 3)
+    best = {}
+    for _ in range(5):
+        dd, ff = rng.random((50, 2)), rng.normal(size=50)
+        ref.add(rng.random((50, 3)), dd, ff)
+        for c, v in zip(ref.cell_of(dd), ff):
+            best[int(c)] = max(best.get(int(c), -np.inf), v)
+    assert sorted(best) == sorted(ref.cell_of(ref.descriptors).tolist())
+    np.testing.assert_array_equal(np.sort(ref.fitness), np.sort(list(best.values())))
+
+
+def test_grid_archive_state_copy_and_restore():
+    from daqd.qd.grid import GridArchive
+
+    rng = np.random.default_rng(0)
+    g = GridArchive(0.0, 1.0, 6, 2, 3, extra={"outcome": 3})
+    g.add(rng.random((80, 3)), rng.random((80, 2)), rng.normal(size=80), extra={"outcome": rng.random((80, 3))})
+    copy = g.copy()
+    copy.add(rng.random((10, 3)), rng.random((10, 2)), rng.normal(size=10) + 5)
+    assert len(copy) >= len(g) and not np.array_equal(copy.fitness[: len(g)], g.fitness)
+    restored = g.restore(g.state())
+    batch = (rng.random((40, 3)), rng.random((40, 2)), rng.normal(size=40))
+    np.testing.assert_array_equal(g.add(*batch), restored.add(*batch))
+    for key, value in g.state().items():
+        np.testing.assert_array_equal(value, restored.state()[key])
+    with pytest.raises(ValueError, match="two elites"):
+        GridArchive.from_state({**g.state(), "descriptors": np.full_like(g.descriptors, 0.5)}, 0.0, 1.0, 6)
+
+
+def test_grid_cells_default_to_the_archive_resolution():
+    from daqd.qd.grid import GridConfig
+    from daqd.tasks import get_task
+
+    assert GridConfig().for_task(get_task("omni")).cells == 67  # ceil(1 / 0.015)
+    assert GridConfig().for_task(get_task("forward")).cells == 5
+    assert GridConfig(cells=10).for_task(get_task("omni")).cells == 10
+    with pytest.raises(ConfigError, match="grid.cells"):
+        from_dict(GridConfig, {"cells": 0})

@@ -3,22 +3,19 @@ import pickle
 import numpy as np
 import pytest
 
-from daqd.qd.archive import ArchiveConfig
-from daqd.qd.discovery import METRIC_COLUMNS, Discovery, DiscoveryConfig
+from daqd.algorithms import ALGORITHMS
+from daqd.qd.discovery import METRIC_COLUMNS, PREDICTION_COLUMNS, Discovery, DiscoveryConfig
+from daqd.qd.emitters import SOURCES, IsoLineEmitter
+from daqd.qd.archive import UnstructuredArchive
 from daqd.tasks import get_task
 
-from fakes import FakeEvaluator, PerfectSurrogate
+from fakes import FakeEvaluator, PerfectSurrogate, fake_run
 
 OMNI = get_task("omni")
 
 
 def make(algo="qd", budget=1500, seed=0, snapshots=(), cfg=DiscoveryConfig(), surrogate=None, evaluator=None):
-    if algo in ("daqd", "mqd") and surrogate is None:
-        surrogate = PerfectSurrogate(OMNI, noise=0.01, seed=seed)
-    return Discovery(
-        task=OMNI, algo=algo, evaluate=evaluator or FakeEvaluator(), archive_cfg=ArchiveConfig(l=0.05),
-        cfg=cfg, seed=seed, budget=budget, surrogate=surrogate, snapshot_at=snapshots,
-    )
+    return fake_run(algo, budget, seed, snapshots, cfg, surrogate, evaluator)
 
 
 def run_all(run):
@@ -27,7 +24,7 @@ def run_all(run):
     return run
 
 
-@pytest.mark.parametrize("algo", ["random", "qd", "daqd"])
+@pytest.mark.parametrize("algo", list(ALGORITHMS))
 def test_budget_and_snapshots_are_exact(algo):
     run = run_all(make(algo, budget=1234, snapshots=(250, 999)))
     assert run.n_evals == 1234
@@ -62,7 +59,7 @@ def test_qd_beats_random_on_the_fake_robot():
     assert OMNI.qd_score(qd.archive.fitness) > OMNI.qd_score(rnd.archive.fitness)
 
 
-@pytest.mark.parametrize("algo", ["qd", "daqd"])
+@pytest.mark.parametrize("algo", ["qd", "daqd", "map-elites"])
 def test_resume_from_state_is_exact(algo):
     whole = run_all(make(algo, budget=2100, snapshots=(900,)))
     part = make(algo, budget=2100, snapshots=(900,))
@@ -76,6 +73,8 @@ def test_resume_from_state_is_exact(algo):
     np.testing.assert_array_equal(whole.archive.fitness, resumed.archive.fitness)
     np.testing.assert_array_equal(np.array(whole.metrics), np.array(resumed.metrics))
     np.testing.assert_array_equal(whole.snapshots[900]["genotypes"], resumed.snapshots[900]["genotypes"])
+    for key, value in whole.predictions_table().items():
+        np.testing.assert_array_equal(value, resumed.predictions_table()[key])
 
 
 def test_model_based_loop_invariants():
@@ -124,8 +123,10 @@ def test_stop_on_empty_imagination():
 def test_bad_arguments():
     with pytest.raises(ValueError, match="unknown algorithm"):
         make("cmaes")
-    with pytest.raises(ValueError, match="needs"):
-        Discovery(task=OMNI, algo="daqd", evaluate=FakeEvaluator(), archive_cfg=ArchiveConfig(),
+    with pytest.raises(ValueError, match="empty archive"):
+        full = UnstructuredArchive(0.1, 0.1, 3, 2, 36)
+        full.add(np.zeros((1, 36)), [[0.5, 0.5]], [0.0])
+        Discovery(task=OMNI, evaluate=FakeEvaluator(), archive=full, emitter=IsoLineEmitter(),
                   cfg=DiscoveryConfig(), seed=0, budget=10)
     with pytest.raises(ValueError, match="outside"):
         make("qd", budget=100, snapshots=(500,))
@@ -145,3 +146,84 @@ def test_metrics_columns_complete():
     assert tuple(table) == METRIC_COLUMNS
     assert np.all(table["coverage"] > 0) and np.all(table["coverage"] <= 1)
     np.testing.assert_allclose(table["qd_score"][-1], np.sum(1 + run.archive.fitness / np.pi))
+
+
+def test_prediction_records_match_what_was_predicted_and_evaluated():
+    sur = PerfectSurrogate(OMNI, noise=0.02)
+    run = run_all(make("daqd", budget=1500, surrogate=sur, cfg=DiscoveryConfig(min_imagined_additions=50)))
+    p = run.predictions_table()
+    table = run.metrics_table()
+    imagined = table["source"] == SOURCES.index("imagination")
+    real_per_iter = np.diff(np.concatenate([[0], table["n_evals"]]))
+    # one record per real evaluation of a model-chosen skill, and none for the others
+    assert len(p["iteration"]) == real_per_iter[imagined].sum() > 0
+    assert set(p["iteration"]) == set(table["iteration"][imagined].astype(int))
+    # the real side is what the fake robot does, the predicted side the fake model's noisy copy
+    from fakes import fake_states
+
+    noise = p["predicted_descriptors"] - p["descriptors"]
+    assert 0.005 < noise.std() < 0.04
+    assert np.all(p["training_call"] >= 0) and np.all(np.diff(p["training_call"]) >= 0)
+    assert p["training_call"].max() < len(sur.trainings)
+    assert set(np.unique(p["status"])) <= {0, 1, 2}
+    # true/false positives are the statuses of those records, iteration by iteration
+    for it in np.unique(p["iteration"]):
+        rows = p["iteration"] == it
+        assert table["true_pos"][it] == (p["status"][rows] > 0).sum()
+        assert table["false_pos"][it] == (p["status"][rows] == 0).sum()
+    assert tuple(k for k in p if k in PREDICTION_COLUMNS) == PREDICTION_COLUMNS
+
+
+def test_fallback_generation_is_not_counted_as_model_chosen():
+    class Pessimist(PerfectSurrogate):
+        def predict(self, genotypes):
+            d, f, dis = super().predict(genotypes)
+            return np.full_like(d, 0.5), np.full_like(f, -np.pi), dis  # nothing novel
+
+    run = run_all(make("daqd", budget=900, surrogate=Pessimist(OMNI), cfg=DiscoveryConfig(max_imagined_generations=2)))
+    table = run.metrics_table()
+    fallback = (table["imagined_generations"] > 0) & (table["source"] == SOURCES.index("variation"))
+    assert fallback.sum() >= 2
+    assert np.all(table["true_pos"][fallback] == 0) and np.all(table["false_pos"][fallback] == 0)
+    assert len(run.predictions_table()["iteration"]) == 0
+
+
+def test_loop_and_surrogate_draw_independent_streams():
+    from daqd.rng import STREAMS, generator, torch_seed
+
+    draws = {name: generator(7, name).random(4) for name in STREAMS}
+    assert len({d.tobytes() for d in draws.values()}) == len(STREAMS)
+    # the loop's stream is the first child of SeedSequence(seed), not default_rng(seed)
+    assert not np.array_equal(draws["loop"], np.random.default_rng(7).random(4))
+    expected = np.random.default_rng(np.random.SeedSequence(7).spawn(len(STREAMS))[0]).random(4)
+    np.testing.assert_array_equal(draws["loop"], expected)
+    run = make("qd", seed=7)
+    np.testing.assert_array_equal(run.rng.random(4), draws["loop"])
+    assert 0 <= torch_seed(7) < 2**63 and torch_seed(7) != torch_seed(8)
+
+
+def test_every_part_keeps_its_contract():
+    """The registry's archives and the test fakes have what the protocols declare."""
+    from daqd.qd.protocols import Archive, Surrogate, missing_members
+
+    for algo in ALGORITHMS:
+        run = make(algo, budget=10)
+        assert missing_members(run.archive, Archive) == [], algo
+    assert missing_members(PerfectSurrogate(OMNI), Surrogate) == []
+
+    class Incomplete:
+        def predict(self, genotypes): ...
+
+        def observe(self, trajectory): ...
+
+    missing = missing_members(Incomplete(), Surrogate)
+    assert "maybe_train" in missing and any(m.startswith("observe(") for m in missing)
+
+
+def test_map_elites_keeps_one_elite_per_cell():
+    run = run_all(make("map-elites", budget=3000))
+    cells = run.archive.cell_of(run.archive.descriptors)
+    assert len(np.unique(cells)) == len(run.archive) > 50
+    assert run.archive.cells == 20
+    qd = run_all(make("random", budget=3000))
+    assert OMNI.qd_score(run.archive.fitness) > 0 and len(qd.archive) > 0

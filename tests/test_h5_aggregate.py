@@ -8,12 +8,10 @@ import pytest
 from daqd import h5
 from daqd.aggregate import TABLE1_ROWS, sample_efficiency, sample_efficiency_long, write_table1
 from daqd.experiment import write_run
-from daqd.qd.archive import ArchiveConfig
-from daqd.qd.discovery import Discovery, DiscoveryConfig
 from daqd.tasks import get_task
 from daqd.transfer import select_few_shot
 
-from fakes import FakeEvaluator
+from fakes import fake_run
 
 
 def _digest(path):
@@ -21,8 +19,7 @@ def _digest(path):
 
 
 def small_run(seed=0, budget=700, task="omni", algo="qd"):
-    run = Discovery(task=get_task(task), algo=algo, evaluate=FakeEvaluator(), archive_cfg=ArchiveConfig(l=0.05),
-                    cfg=DiscoveryConfig(), seed=seed, budget=budget, snapshot_at=(300,))
+    run = fake_run(algo, budget, seed, snapshots=(300,), task=task)
     while not run.finished:
         run.step()
     return run

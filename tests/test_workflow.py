@@ -188,7 +188,8 @@ def test_presets_validate_and_build(wf, preset):
 def test_paper_preset_holds_the_paper_budgets():
     cfg = merged_config(PAPER)
     assert len(cfg["seeds"]) == 10
-    assert cfg["sample_efficiency"]["budget"] == {"random": 10**6, "qd": 10**6, "mqd": 10**6, "daqd": 5 * 10**4}
+    assert cfg["sample_efficiency"]["budget"] == {"random": 10**6, "qd": 10**6, "mqd": 10**6, "daqd": 5 * 10**4,
+                                                 "map-elites": 10**6}
     assert cfg["continual"] == {"imagined": 10**5, "few_shot": 20, "qd_equivalent": 3000, "qd_upper": 10**5}
     assert cfg["navigation"]["qd_snapshot"] == 5 * 10**4
     assert cfg["navigation"]["trial"]["max_actions"] == 100

@@ -1,7 +1,7 @@
 """The authors' hexapod (``hexapod_v2.urdf``, a modified resibots "pexod"), written by code.
 
 Dimensions, masses, joint placements and axes are the published ones
-(reference/original-daqd-code.md §2). The source gives an inertia only for the
+(docs/authors-code.md §2). The source gives an inertia only for the
 body; every leg link gets the inertia of a solid box of its collision size
 (the tibia: its shank box, the foot sphere being a contact shape only).
 

@@ -6,7 +6,7 @@ is commanded the velocity (q* - q) / (pi * 0.01 s), clipped to the velocity
 limit, with the motor force limited to the URDF effort (40). The command is
 held over the physics substeps of a control step, as RobotDART holds it.
 
-States follow DESIGN.md: ``[rotvec(3), base_xyz(3) relative to the start,
+States follow docs/architecture.md §2: ``[rotvec(3), base_xyz(3) relative to the start,
 q(18), ang_vel(3), lin_vel(3), qdot(18)]`` with world-frame velocities.
 Joints of removed legs read 0.
 """
@@ -25,7 +25,7 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from daqd.config import require
+from daqd.config import check_bounds, param, require
 from daqd.hexapod import controller, robot
 from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, ROTVEC, STATE_DIM, T, Q
 
@@ -37,37 +37,30 @@ OBSTACLE_HEIGHT = 0.2
 
 @dataclass(frozen=True)
 class SimConfig:
-    #: physics step (s); chosen by :func:`step_study` (notes/hexapod.md)
-    physics_step: float = 0.005
-    #: control period (s): the authors' 100 Hz
-    control_dt: float = 0.01
-    #: time standing with all targets 0 after the drop, before the snapshot
-    settle_s: float = 1.0
-    #: base height (m) the robot is dropped from, as RobotDART's free_from_world
-    drop_height: float = 0.15
-    episode_steps: int = T
-    #: robot-floor Coulomb coefficient (the authors left DART's default, 1).
+    """The pybullet world: physics and control rates, settling, contact physics."""
+
+    physics_step: float = param(0.005, gt=0, le=0.005,
+                                doc="physics step (s); chosen by step_study (notes/hexapod.md)")
+    control_dt: float = param(0.01, gt=0, doc="control period (s): the authors' 100 Hz; a whole multiple of "
+                                              "physics_step")
+    settle_s: float = param(1.0, ge=0, doc="time (s) standing with all targets 0 after the drop, before the snapshot")
+    drop_height: float = param(0.15, gt=0, doc="base height (m) the robot is dropped from, as RobotDART's "
+                                               "free_from_world")
+    episode_steps: int = param(T, ge=1, le=T, doc="control steps per episode")
     #: Bullet multiplies the two bodies' coefficients; the robot's are 1, so
     #: this is the floor's.
-    friction: float = 1.0
-    #: sequential-impulse iterations per physics step (pybullet default 50)
-    solver_iterations: int = 50
-    gravity: float = 9.81
+    friction: float = param(1.0, gt=0, doc="robot-floor Coulomb coefficient (the authors left DART's default, 1)")
+    solver_iterations: int = param(50, ge=1, doc="sequential-impulse iterations per physics step "
+                                                 "(pybullet default 50)")
+    gravity: float = param(9.81, ge=0, doc="gravity magnitude (m/s^2)")
 
     def __post_init__(self):
-        require(0 < self.physics_step <= 0.005, f"physics_step must be in (0, 0.005] s, got {self.physics_step}")
-        require(self.control_dt > 0, f"control_dt must be positive, got {self.control_dt}")
+        check_bounds(self, "sim")
         ratio = self.control_dt / self.physics_step
         require(
             abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
-            f"control_dt ({self.control_dt}) must be a whole multiple of physics_step ({self.physics_step})",
+            f"sim.control_dt ({self.control_dt}) must be a whole multiple of physics_step ({self.physics_step})",
         )
-        require(self.settle_s >= 0, f"settle_s must be >= 0, got {self.settle_s}")
-        require(self.drop_height > 0, f"drop_height must be positive, got {self.drop_height}")
-        require(1 <= self.episode_steps <= T, f"episode_steps must be in 1..{T}, got {self.episode_steps}")
-        require(self.friction > 0, f"friction must be positive, got {self.friction}")
-        require(self.solver_iterations >= 1, f"solver_iterations must be >= 1, got {self.solver_iterations}")
-        require(self.gravity >= 0, f"gravity must be >= 0, got {self.gravity}")
 
     @property
     def substeps(self) -> int:

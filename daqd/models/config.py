@@ -7,22 +7,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daqd.config import from_dict, require, to_dict
+from daqd.config import check_bounds, from_dict, param, require, to_dict
 
 
 @dataclass(frozen=True)
 class EnsembleConfig:
-    members: int = 4
-    hidden: tuple[int, ...] = (500, 500)
-    logstd_min: float = -1.0
-    logstd_max: float = 1.0
-    #: L2 coefficient per layer (each hidden layer, then the output layer)
-    weight_decay: tuple[float, ...] = (2.5e-5, 5e-5, 7.5e-5)
+    """DA-QD's dynamics model: a probabilistic ensemble of the state change."""
+
+    members: int = param(4, ge=1, doc="ensemble members")
+    hidden: tuple[int, ...] = param((500, 500), min_items=1, item_ge=1, doc="hidden layer sizes")
+    logstd_min: float = param(-1.0, doc="soft (softplus) lower bound of the predicted log-std; "
+                                            "below logstd_max")
+    logstd_max: float = param(1.0, doc="soft (softplus) upper bound of the predicted log-std")
+    weight_decay: tuple[float, ...] = param(
+        (2.5e-5, 5e-5, 7.5e-5), item_ge=0,
+        doc="L2 coefficient per layer (each hidden layer, then the output layer): len(hidden) + 1 values")
 
     def __post_init__(self):
-        require(self.members >= 1, f"ensemble.members must be >= 1, got {self.members}")
-        require(len(self.hidden) >= 1, "ensemble.hidden needs at least one layer")
-        require(all(h >= 1 for h in self.hidden), f"ensemble.hidden sizes must be >= 1, got {self.hidden}")
+        check_bounds(self, "ensemble")
         require(
             self.logstd_min < self.logstd_max,
             f"ensemble.logstd_min ({self.logstd_min}) must be below logstd_max ({self.logstd_max})",
@@ -31,7 +33,6 @@ class EnsembleConfig:
             len(self.weight_decay) == len(self.hidden) + 1,
             f"ensemble.weight_decay needs one value per layer ({len(self.hidden) + 1}), got {len(self.weight_decay)}",
         )
-        require(all(w >= 0 for w in self.weight_decay), "ensemble.weight_decay values must be >= 0")
 
 
 def _to_plain(value):
@@ -50,48 +51,40 @@ def config_from_state(cls, state: dict):
 
 @dataclass(frozen=True)
 class TrainingConfig:
-    lr: float = 1e-3
-    batch_size: int = 512  # per member
-    holdout_fraction: float = 0.1
-    holdout_max: int = 8092  # the authors' constant (not 8192)
-    patience: int = 5  # epochs without a `min_improvement` relative gain
-    min_improvement: float = 0.01
-    max_steps: int = 100_000  # gradient steps per training call
-    train_every_iterations: int = 40
-    train_every_evals: int = 500
+    """How and when DA-QD's dynamics ensemble is trained."""
+
+    lr: float = param(1e-3, gt=0, doc="learning rate")
+    batch_size: int = param(512, ge=1, doc="minibatch size per member")
+    holdout_fraction: float = param(0.1, gt=0, lt=1, doc="fraction of the data held out for early stopping")
+    holdout_max: int = param(8092, ge=1, doc="cap on the holdout set (the authors' constant, not 8192)")
+    patience: int = param(5, ge=1, doc="stop after this many consecutive epochs without a "
+                                          "min_improvement relative gain")
+    min_improvement: float = param(0.01, ge=0, doc="relative holdout-loss gain an epoch must make")
+    max_steps: int = param(100_000, ge=1, doc="gradient steps per training call")
+    train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
+    train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
+                                                "were made since the last training")
 
     def __post_init__(self):
-        require(self.lr > 0, f"training.lr must be > 0, got {self.lr}")
-        require(self.batch_size >= 1, f"training.batch_size must be >= 1, got {self.batch_size}")
-        require(0 < self.holdout_fraction < 1, f"training.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
-        require(self.holdout_max >= 1, f"training.holdout_max must be >= 1, got {self.holdout_max}")
-        require(self.patience >= 1, f"training.patience must be >= 1, got {self.patience}")
-        require(self.min_improvement >= 0, f"training.min_improvement must be >= 0, got {self.min_improvement}")
-        require(self.max_steps >= 1, f"training.max_steps must be >= 1, got {self.max_steps}")
-        require(self.train_every_iterations >= 1, "training.train_every_iterations must be >= 1")
-        require(self.train_every_evals >= 0, "training.train_every_evals must be >= 0")
+        check_bounds(self, "training")
 
 
 @dataclass(frozen=True)
 class DirectConfig:
-    hidden: int = 64
-    lr: float = 1e-3
-    batch_size: int = 32
-    holdout_fraction: float = 0.2
-    patience: int = 2
-    min_improvement: float = 0.01
-    max_steps: int = 10_000
+    """M-QD's direct surrogate (genotype -> descriptor, fitness) and its training."""
+
+    hidden: int = param(64, ge=1, doc="width of the single hidden layer")
+    lr: float = param(1e-3, gt=0, doc="learning rate")
+    batch_size: int = param(32, ge=1, doc="minibatch size")
+    holdout_fraction: float = param(0.2, gt=0, lt=1, doc="fraction of the data held out for early stopping")
+    patience: int = param(2, ge=1, doc="stop after this many consecutive epochs without a "
+                                          "min_improvement relative gain")
+    min_improvement: float = param(0.01, ge=0, doc="relative holdout-loss gain an epoch must make")
+    max_steps: int = param(10_000, ge=1, doc="gradient steps per training call")
     # the authors' direct variant trains on the same schedule as DA-QD's model
-    train_every_iterations: int = 40
-    train_every_evals: int = 500
+    train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
+    train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
+                                                "were made since the last training")
 
     def __post_init__(self):
-        require(self.hidden >= 1, f"direct.hidden must be >= 1, got {self.hidden}")
-        require(self.lr > 0, f"direct.lr must be > 0, got {self.lr}")
-        require(self.batch_size >= 1, f"direct.batch_size must be >= 1, got {self.batch_size}")
-        require(0 < self.holdout_fraction < 1, f"direct.holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
-        require(self.patience >= 1, f"direct.patience must be >= 1, got {self.patience}")
-        require(self.min_improvement >= 0, f"direct.min_improvement must be >= 0, got {self.min_improvement}")
-        require(self.max_steps >= 1, f"direct.max_steps must be >= 1, got {self.max_steps}")
-        require(self.train_every_iterations >= 1, "direct.train_every_iterations must be >= 1")
-        require(self.train_every_evals >= 0, "direct.train_every_evals must be >= 0")
+        check_bounds(self, "direct")

@@ -6,7 +6,10 @@ schedule (iteration % 40 == 0, or more than 500 real evaluations since the last
 training), and expose their full state as nested dicts of numpy values, so a run
 resumed from ``state()`` continues bit for bit.
 
-Both implement the loop's ``daqd.qd.discovery.Surrogate`` protocol.
+Both implement the loop's ``daqd.qd.protocols.Surrogate`` protocol. Each draws
+its bootstrap/holdout randomness from the run's "surrogate" stream and its
+initial weights from the "torch_init" stream (``daqd.rng``), never from the
+loop's stream.
 
 Transitions: a real episode has 301 states and 300 actions, so it yields 300
 transitions (s_t, a_t, s_{t+1}), t = 0..299.
@@ -27,36 +30,9 @@ from daqd.models.training import (
     optimizer_state,
     train,
 )
+from daqd.rng import generator, rng_from_state, rng_state, torch_seed
 from daqd.tasks import get_task
 from daqd.trajectory import STATE_DIM, Trajectory
-
-
-# --- numpy Generator state as a fixed-size integer array (HDF5-friendly) --------
-
-_MASK64 = (1 << 64) - 1
-
-
-def rng_state(rng: np.random.Generator) -> np.ndarray:
-    """PCG64 state (128-bit state and increment) as uint64 [s_hi, s_lo, i_hi, i_lo, has_uint32, uinteger]."""
-    st = rng.bit_generator.state
-    if st["bit_generator"] != "PCG64":
-        raise ValueError(f"only PCG64 generators are resumable, got {st['bit_generator']}")
-    s, inc = st["state"]["state"], st["state"]["inc"]
-    return np.array(
-        [s >> 64, s & _MASK64, inc >> 64, inc & _MASK64, st["has_uint32"], st["uinteger"]], dtype=np.uint64
-    )
-
-
-def rng_from_state(array) -> np.random.Generator:
-    v = [int(x) for x in np.asarray(array, np.uint64)]
-    bit_generator = np.random.PCG64()
-    bit_generator.state = {
-        "bit_generator": "PCG64",
-        "state": {"state": (v[0] << 64) | v[1], "inc": (v[2] << 64) | v[3]},
-        "has_uint32": v[4],
-        "uinteger": v[5],
-    }
-    return np.random.Generator(bit_generator)
 
 
 def training_due(iteration: int, evals_since_train: int, every_iterations: int, every_evals: int) -> bool:
@@ -155,10 +131,11 @@ class DynamicsSurrogate:
         self.training_cfg = training_cfg
         self.aggregate = aggregate
         self.chunk = chunk
-        self.model = ProbabilisticEnsemble(ensemble_cfg, seed)
+        # weights and bootstrap draw from their own streams of the run's seed
+        self.model = ProbabilisticEnsemble(ensemble_cfg, torch_seed(seed))
         self.optimizer = make_optimizer(self.model, training_cfg)
         self.buffer = ReplayBuffer(replay_capacity)
-        self.rng = np.random.default_rng(seed) if rng is None else rng
+        self.rng = generator(seed, "surrogate") if rng is None else rng
         self.evals_since_train = 0
         self.log = _TrainingLog()
 
@@ -182,9 +159,20 @@ class DynamicsSurrogate:
         self.log.record(iteration, info, info["n_transitions"])
         return _info(info, info["n_transitions"])
 
+    @property
+    def n_trainings(self) -> int:
+        return len(self.log.calls)
+
     def model_state(self) -> dict:
-        """The ensemble alone (weights, normaliser, config): what a model file holds."""
+        """The ensemble alone (weights, normaliser, config)."""
         return self.model.state()
+
+    def model_arrays(self) -> dict:
+        return {
+            "model": self.model.state(),
+            "start_state": np.asarray(self.start_state, np.float64),
+            "training_history": self.log.state(),
+        }
 
     def state(self) -> dict:
         return {
@@ -225,8 +213,8 @@ class DirectSurrogate:
     def __init__(self, task, direct_cfg: DirectConfig = DirectConfig(), seed: int = 0, rng: np.random.Generator | None = None):
         self.task = get_task(task) if isinstance(task, str) else task
         self.config = direct_cfg
-        self.model = DirectModel(self.task.descriptor_dim, direct_cfg, seed)
-        self.rng = np.random.default_rng(seed) if rng is None else rng
+        self.model = DirectModel(self.task.descriptor_dim, direct_cfg, torch_seed(seed))
+        self.rng = generator(seed, "surrogate") if rng is None else rng
         self.evals_since_train = 0
         self.evals_seen = 0
         self.log = _TrainingLog()
@@ -251,8 +239,15 @@ class DirectSurrogate:
         # n_transitions: the training examples, here archive members
         return _info(info, info["n_samples"])
 
+    @property
+    def n_trainings(self) -> int:
+        return len(self.log.calls)
+
     def model_state(self) -> dict:
         return self.model.state()
+
+    def model_arrays(self) -> dict:
+        return {"model": self.model.state(), "training_history": self.log.state()}
 
     def state(self) -> dict:
         return {

@@ -1,4 +1,4 @@
-"""RTE's Gaussian process over the repertoire (rte.md §1.4, §7).
+"""RTE's Gaussian process over the repertoire (docs/rte.md §1.4, §7).
 
 Inputs are skill descriptors, outputs the 4-vector (dx, dy, cos dθ, sin dθ) of
 the skill's outcome in the robot's frame at the start of the skill. The prior
@@ -14,7 +14,7 @@ O(1). Each observation extends the Cholesky factor by one row and adds one
 rank-one term to the tables: O(n² + nM), no refit.
 
 Length-scale units: RTE's descriptor is a 60×60 grid index / 60 over a 4 m
-range, and its l = 0.03 is 0.12 m of outcome space (rte.md §6.2 item 5). Our
+range, and its l = 0.03 is 0.12 m of outcome space (docs/rte.md §6.2 item 5). Our
 omni descriptor maps a 3 m range ([-1.5, 1.5] m) to [0, 1], so the same
 0.12 m is l = 0.12 / 3 = 0.04. σ_f² and σ_n² are in the output's units
 (metres and cos/sin), which do not change.
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from daqd.config import require
+from daqd.config import check_bounds, param
 
 #: 0.12 m of outcome space (RTE's 0.03 × 4 m) in omni descriptor units (3 m range)
 DEFAULT_LENGTH_SCALE = 0.12 / 3.0
@@ -35,14 +35,15 @@ DEFAULT_LENGTH_SCALE = 0.12 / 3.0
 
 @dataclass(frozen=True)
 class GPConfig:
-    signal_var: float = 0.5
-    length_scale: float = DEFAULT_LENGTH_SCALE
-    noise_var: float = 0.01
+    """The GP's fixed hyperparameters (squared-exponential kernel, observation noise)."""
+
+    signal_var: float = param(0.5, gt=0, doc="kernel signal variance sigma_f^2 (output units)")
+    length_scale: float = param(DEFAULT_LENGTH_SCALE, gt=0,
+                                doc="kernel length scale l in omni descriptor units (0.04 = RTE's 0.12 m)")
+    noise_var: float = param(0.01, gt=0, doc="observation noise variance sigma_n^2 (output units)")
 
     def __post_init__(self):
-        require(self.signal_var > 0, f"gp.signal_var must be positive, got {self.signal_var}")
-        require(self.length_scale > 0, f"gp.length_scale must be positive, got {self.length_scale}")
-        require(self.noise_var > 0, f"gp.noise_var must be positive, got {self.noise_var}")
+        check_bounds(self, "gp")
 
 
 def outcome_to_prior(outcome) -> np.ndarray:

@@ -33,7 +33,7 @@ collides when the disc touches an obstacle disc (centre distance <= sum of
 radii, touching counts) or touches the map boundary. A move is the swept disc
 (a capsule) along the straight segment between two centres. Departure from
 RTE: RTE's swept test is a rectangle whose half-width is r·|Δp| (an
-un-normalised perpendicular, rte.md §6.2); the capsule is the intended test.
+un-normalised perpendicular, docs/rte.md §6.2); the capsule is the intended test.
 
 Shortest path: Dijkstra from the goal over the free cell centres, 8-connected,
 an edge blocked when the swept disc of 1.5·robot_radius along it collides (RTE's
@@ -127,7 +127,7 @@ def segment_hits_grid(x0, y0, x1, y1, radius, obstacles, obstacle_id, cell, max_
 
 @njit(cache=True)
 def heuristic_target(x, y, goal, cell, dist, next_cell, obstacles, obstacle_id, max_obstacle_radius, bounds, robot_radius):
-    """RTE's A*-waypoint (rte.md §2.3) for a robot at (x, y): the goal itself
+    """RTE's A*-waypoint (docs/rte.md §2.3) for a robot at (x, y): the goal itself
     within one cell of it, else path[1] of the shortest path (path[2] when
     path[1] is under a cell away and the straight move to path[2] is free with
     the 1.5 inflation). Returns (tx, ty, ok); ok False when no reachable cell

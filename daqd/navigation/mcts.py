@@ -1,4 +1,4 @@
-"""RTE's planner (rte.md §2): UCT over repertoire skills with simple
+"""RTE's planner (docs/rte.md §2): UCT over repertoire skills with simple
 progressive widening on actions and double progressive widening on sampled
 outcomes, a fresh tree per real action, K root-parallel trees.
 
@@ -41,46 +41,32 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numba import njit
 
-from daqd.config import require
+from daqd.config import check_bounds, param
 from daqd.navigation.maze import Maze, heuristic_target, out_of_bounds, segment_hits_grid
 
 
 @dataclass(frozen=True)
 class MCTSConfig:
-    #: iterations per tree (RTE README: 5000)
-    iterations: int = 5000
-    #: root-parallel trees, merged at the root (RTE: 4)
-    trees: int = 4
-    #: UCT exploration constant (RTE README: 150, matching the +100/−1000 rewards)
-    c: float = 150.0
-    #: simple progressive widening exponent on actions
-    action_widening: float = 0.5
-    #: double progressive widening exponent on outcomes
-    outcome_widening: float = 0.6
-    gamma: float = 0.9
-    rollout_depth: int = 20
-    #: random skills the action heuristic scores against the A* waypoint
-    heuristic_samples: int = 100
-    merge_distance: float = 0.25
-    merge_angle: float = 0.3
-    goal_reward: float = 100.0
-    collision_reward: float = -1000.0
-    #: sampled dx, dy are clipped to ±this (RTE: 1.5 m)
-    max_displacement: float = 1.5
-    #: "std": sample with sqrt(GP var); "var": RTE hexapod quirk (var used as std)
-    noise: Literal["std", "var"] = "std"
+    """RTE's planner: UCT with progressive widening over the repertoire's skills."""
+
+    iterations: int = param(5000, ge=2, doc="iterations per tree (RTE README: 5000)")
+    trees: int = param(4, ge=1, doc="root-parallel trees, merged at the root (RTE: 4)")
+    c: float = param(150.0, ge=0, doc="UCT exploration constant (RTE README: 150, matching the +100/-1000 rewards)")
+    action_widening: float = param(0.5, gt=0, lt=1, doc="simple progressive widening exponent on actions")
+    outcome_widening: float = param(0.6, gt=0, lt=1, doc="double progressive widening exponent on outcomes")
+    gamma: float = param(0.9, gt=0, le=1, doc="discount of the backed-up value (value <- r + gamma * value)")
+    rollout_depth: int = param(20, ge=0, doc="random skills of the rollout that values a new leaf")
+    heuristic_samples: int = param(100, ge=1, doc="random skills the action heuristic scores against the A* waypoint")
+    merge_distance: float = param(0.25, ge=0, doc="a sampled outcome within this distance (m) of a child merges into it")
+    merge_angle: float = param(0.3, ge=0, doc="... and within this angle (rad)")
+    goal_reward: float = param(100.0, doc="reward of reaching the goal")
+    collision_reward: float = param(-1000.0, doc="reward of leaving the map or colliding")
+    max_displacement: float = param(1.5, gt=0, doc="sampled dx, dy are clipped to +-this (m; RTE: 1.5)")
+    noise: Literal["std", "var"] = param(
+        "std", doc="std: sample with sqrt(GP var); var: RTE hexapod quirk (var used as std)")
 
     def __post_init__(self):
-        require(self.iterations >= 2, f"mcts.iterations must be >= 2, got {self.iterations}")
-        require(self.trees >= 1, f"mcts.trees must be >= 1, got {self.trees}")
-        require(self.c >= 0, f"mcts.c must be >= 0, got {self.c}")
-        require(0 < self.action_widening < 1, f"mcts.action_widening must be in (0, 1), got {self.action_widening}")
-        require(0 < self.outcome_widening < 1, f"mcts.outcome_widening must be in (0, 1), got {self.outcome_widening}")
-        require(0 < self.gamma <= 1, f"mcts.gamma must be in (0, 1], got {self.gamma}")
-        require(self.rollout_depth >= 0, f"mcts.rollout_depth must be >= 0, got {self.rollout_depth}")
-        require(self.heuristic_samples >= 1, f"mcts.heuristic_samples must be >= 1, got {self.heuristic_samples}")
-        require(self.merge_distance >= 0 and self.merge_angle >= 0, "mcts.merge_distance and merge_angle must be >= 0")
-        require(self.max_displacement > 0, f"mcts.max_displacement must be positive, got {self.max_displacement}")
+        check_bounds(self, "mcts")
 
 
 class Plan(NamedTuple):

@@ -7,7 +7,7 @@ posture) from wherever the robot stands, observe the outcome in the frame of
 the pose before the action, update the GP. A trial ends at the goal (within
 0.25 m), on a collision, or at the action cap; the GP is never reset.
 
-Departures from RTE (rte.md §1.3, §4):
+Departures from RTE (docs/rte.md §1.3, §4; docs/decisions.md §7):
 
 * one goal per trial (the paper's maze task), not a chain of 50 random targets;
 * a collision is, by default, RTE's criterion: the measured centre within
@@ -30,11 +30,12 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
-from daqd.config import ConfigError, from_dict, require
+from daqd.config import ConfigError, check_bounds, from_dict, param, require
 from daqd.hexapod.sim import REALITY_GAP, Perturbation, SimConfig
 from daqd.navigation.gp import GPConfig, RepertoireGP, outcome_to_prior, relative_outcome
 from daqd.navigation.maze import ROBOT_RADIUS, load_maze
 from daqd.navigation.mcts import MCTSConfig, Planner
+from daqd.rng import child_seed
 
 TRIAL_FORMAT = "daqd.navigation_trial"
 N_LEGS = 6
@@ -45,28 +46,28 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class NavigationConfig:
-    #: a shipped map name ("default", "open") or a map file path
-    maze: str = "default"
-    max_actions: int = 100
-    #: zero-controller time after each 3-s skill (RTE: 1 s "stabilise")
-    zero_posture_s: float = 1.0
-    #: removed legs (0-5); the repertoire was learnt intact
-    damage: tuple[int, ...] = ()
-    world: Literal["sim", "reality-gap"] = "sim"
-    #: the planner's robot disc (RTE: 0.125 m)
-    robot_radius: float = ROBOT_RADIUS
-    failure_on: Literal["contact", "geometry"] = "geometry"
+    """One RTE navigation trial: maze, action cap, damage, world, GP and planner."""
+
+    maze: str = param("default", doc="a shipped map name (default, open) or a map file path")
+    max_actions: int = param(100, ge=1, doc="cap on actions per trial")
+    zero_posture_s: float = param(1.0, ge=0, doc="zero-controller time (s) after each 3-s skill "
+                                                 "(RTE: 1 s \"stabilise\")")
+    damage: tuple[int, ...] = param((), doc="removed legs (0-5); the repertoire was learnt intact")
+    world: Literal["sim", "reality-gap"] = param("sim", doc="the nominal simulator or the reality-gap world")
+    robot_radius: float = param(ROBOT_RADIUS, gt=0, doc="the planner's robot disc (m; RTE: 0.125)")
+    failure_on: Literal["contact", "geometry"] = param(
+        "geometry", doc="collision criterion: geometry (RTE's: the measured centre within obstacle + robot "
+                        "radius of an obstacle) or any physical robot-obstacle contact")
     gp: GPConfig = field(default_factory=GPConfig)
     mcts: MCTSConfig = field(default_factory=MCTSConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
-        require(self.max_actions >= 1, f"max_actions must be >= 1, got {self.max_actions}")
-        require(self.zero_posture_s >= 0, f"zero_posture_s must be >= 0, got {self.zero_posture_s}")
-        require(self.robot_radius > 0, f"robot_radius must be positive, got {self.robot_radius}")
+        check_bounds(self, "navigation")
         legs = tuple(self.damage)
-        require(all(0 <= leg < N_LEGS for leg in legs), f"damage: leg indices must be in 0..{N_LEGS - 1}, got {list(legs)}")
-        require(len(set(legs)) == len(legs), f"damage: repeated leg index in {list(legs)}")
+        require(all(0 <= leg < N_LEGS for leg in legs),
+                f"navigation.damage: leg indices must be in 0..{N_LEGS - 1}, got {list(legs)}")
+        require(len(set(legs)) == len(legs), f"navigation.damage: repeated leg index in {list(legs)}")
         object.__setattr__(self, "damage", tuple(sorted(int(leg) for leg in legs)))
 
     @property
@@ -136,13 +137,16 @@ def _repertoire_arrays(repertoire):
 
 
 def step_seed(seed: int, step: int) -> int:
-    return int(np.random.SeedSequence([int(seed), int(step)]).generate_state(1)[0])
+    """The planner's seed at ``step``: the trial's "planner" stream keyed by the step."""
+    return child_seed(seed, "planner", step)
 
 
 def _default_sim(config: NavigationConfig, obstacles, seed: int):
     from daqd.hexapod.sim import HexapodSim
 
-    return HexapodSim(config.sim, removed_legs=config.damage, perturbation=config.perturbation, obstacles=obstacles, seed=seed)
+    # the measurement noise of the reality-gap world draws from its own stream
+    return HexapodSim(config.sim, removed_legs=config.damage, perturbation=config.perturbation, obstacles=obstacles,
+                      seed=child_seed(seed, "world_noise"))
 
 
 def run_trial(

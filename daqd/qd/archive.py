@@ -23,7 +23,7 @@ the ``k`` nearest members of the archive, for ``n`` the ``k`` nearest members
 except ``n`` itself (all of them when fewer exist). The third inequality is the
 C++ form; the authors' Python misplaces a parenthesis (``-(nov_c - nov_n*|f_n|)``)
 and averages over ``k + 1`` neighbours including ``n`` itself: neither is
-reproduced (DESIGN.md, "Decisions on the reference code's quirks").
+reproduced (docs/decisions.md §1).
 
 Determinism of ties and rounding, which the vectorised kernel and any
 one-at-a-time reference must share for statuses to agree exactly:
@@ -42,6 +42,7 @@ rows never move and ``add`` costs no O(N) shifting.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -49,7 +50,7 @@ from typing import Mapping
 import numpy as np
 from numba import njit
 
-from daqd.config import require
+from daqd.config import check_bounds, param, require
 
 REJECTED, ADDED, REPLACED = 0, 1, 2
 _CORE = ("genotypes", "descriptors", "fitness")
@@ -63,14 +64,17 @@ class ArchiveConfig:
     ``eps``: tolerance of the crowding and dominance tests; ``k``: neighbours
     in the novelty score."""
 
-    l: float = 0.015
-    eps: float = 0.1
-    k: int = 15
+    l: float | None = param(None, gt=0, doc="novelty distance in descriptor units; null = the task's "
+                                              "(omni 0.015 = 4.5 cm, forward 0.2)")
+    eps: float = param(0.1, ge=0, lt=1, doc="tolerance of the crowding and epsilon-dominance tests")
+    k: int = param(15, ge=1, doc="neighbours in the novelty score")
 
     def __post_init__(self):
-        require(self.l > 0, f"archive.l must be > 0, got {self.l}")
-        require(0 <= self.eps < 1, f"archive.eps must be in [0, 1), got {self.eps}")
-        require(self.k >= 1, f"archive.k must be >= 1, got {self.k}")
+        check_bounds(self, "archive")
+
+    def for_task(self, task) -> "ArchiveConfig":
+        """This config with ``l`` filled in from the task when it is null."""
+        return self if self.l is not None else dataclasses.replace(self, l=task.archive_l)
 
 
 # -- the sequential kernel ---------------------------------------------------
@@ -237,6 +241,7 @@ class UnstructuredArchive:
 
     def __init__(self, l: float, eps: float, k: int, descriptor_dim: int, genotype_dim: int,
                  extra: Mapping[str, int] | None = None):
+        require(l is not None, "the unstructured archive needs l (ArchiveConfig.for_task fills it in)")
         self.config = ArchiveConfig(l=l, eps=eps, k=k)
         require(descriptor_dim >= 1, f"descriptor_dim must be >= 1, got {descriptor_dim}")
         require(genotype_dim >= 1, f"genotype_dim must be >= 1, got {genotype_dim}")
@@ -418,6 +423,11 @@ class UnstructuredArchive:
         archive._size = n
         archive._rebuild_index()
         return archive
+
+    def restore(self, state: Mapping[str, np.ndarray]) -> "UnstructuredArchive":
+        """A new archive with this one's rule parameters holding ``state``'s entries."""
+        c = self.config
+        return UnstructuredArchive.from_state(state, c.l, c.eps, c.k)
 
     def _rebuild_index(self):
         n = self._size

@@ -24,8 +24,11 @@ def coverage(descriptors: np.ndarray, cells: int = COVERAGE_CELLS) -> float:
     return len(np.unique(idx[:, 0] * cells + idx[:, 1])) / cells**2
 
 
-def repertoire_stats(task: Task, descriptors: np.ndarray, fitness: np.ndarray) -> dict[str, float]:
-    f = np.asarray(fitness, float)
+def repertoire_stats(task: Task, archive) -> dict[str, float]:
+    """Size, QD-score, max/mean fitness and coverage of an archive (anything with
+    ``descriptors`` and ``fitness``: an ``Archive``, or a run file's ``RunData``)."""
+    descriptors = archive["descriptors"] if isinstance(archive, dict) else archive.descriptors
+    f = np.asarray(archive["fitness"] if isinstance(archive, dict) else archive.fitness, float)
     return {
         "size": int(len(f)),
         "qd_score": task.qd_score(f),

@@ -1,4 +1,4 @@
-# The paper's settings (Lim et al., ICRA 2022; workflow reference: paper-preset.md).
+# The paper's settings (Lim et al., ICRA 2022; each setting and its source: docs/paper-settings.md).
 #   snakemake --configfile workflow/presets/paper.yaml --workflow-profile workflow/profiles/slurm
 # Merged key by key over config.yaml; everything the paper fixes is spelled out here so
 # that this file alone documents the published experiment.
@@ -23,6 +23,8 @@ discovery:
   iso_sigma: 0.01
   line_sigma: 0.2
   min_imagined_additions: 100
+  max_imagined_generations: null     # the authors' loop imagines until 100 additions, with no cap
+  stop_on_empty_imagination: false   # (with no cap an imagination phase never ends empty-handed)
   aggregate: member0
 
 ensemble:            # probabilistic ensemble, mean + log-std of the state change
@@ -59,6 +61,7 @@ sample_efficiency:   # Fig. 3
     qd: 1000000      # its final archive is QD@10^6 of Fig. 5
     mqd: 1000000
     daqd: 50000
+    map-elites: 1000000   # when listed in `algorithms`: the QD baselines' budget
   repertoire_figure: {algorithm: daqd, seed: 0}
 
 continual:           # Table I

@@ -4,9 +4,9 @@
 rule table1:
     """Table I: one row per line of the paper's table, medians and quartiles over seeds."""
     input:
-        transfer=expand(transfer_file("{seed}"), seed=SEEDS),
-        qd_equivalent=expand(forward_run("qd_equivalent", "{seed}"), seed=SEEDS),
-        qd_upper=expand(forward_run("qd_upper", "{seed}"), seed=SEEDS),
+        transfer=expand(PATH.transfer, seed=SEEDS),
+        qd_equivalent=expand(PATH.forward_run, baseline="qd_equivalent", seed=SEEDS),
+        qd_upper=expand(PATH.forward_run, baseline="qd_upper", seed=SEEDS),
         code=stage_sources("table1"),
     output:
         csv=report(
@@ -31,7 +31,7 @@ rule table1:
 rule sample_efficiency:
     """Fig. 3 data: repertoire size and QD score against real evaluations."""
     input:
-        runs=expand(omni_run("{algo}", "{seed}"), algo=OMNI_ALGOS, seed=SEEDS),
+        runs=expand(PATH.omni_run, algo=OMNI_ALGOS, seed=SEEDS),
         code=stage_sources("aggregate"),
     output:
         csv="results/sample_efficiency.csv",
@@ -64,7 +64,7 @@ rule navigation_table:
 
 rule plot_sample_efficiency:
     input:
-        csv="results/sample_efficiency.csv",
+        csv=rules.sample_efficiency.output.csv,
         code=stage_sources("plot"),
     output:
         png=report(
@@ -107,7 +107,7 @@ rule plot_repertoire:
 
 rule plot_navigation:
     input:
-        csv="results/navigation.csv",
+        csv=rules.navigation_table.output.csv,
         code=stage_sources("plot"),
     output:
         png=report(
@@ -128,7 +128,7 @@ rule plot_navigation:
 rule plot_navigation_paths:
     """Fig. 5B: the median trial of each repertoire drawn in the maze."""
     input:
-        csv="results/navigation.csv",
+        csv=rules.navigation_table.output.csv,
         trials=navigation_trials(),
         code=stage_sources("plot_paths"),
     output:

@@ -1,29 +1,53 @@
-# Helpers shared by the rules: config lookups, the config subtrees each stage receives,
-# and the daqd sources each stage runs (listed as inputs so that an edit reruns exactly
-# the stages it affects; see notes/workflow.md).
+# Helpers shared by the rules: the output paths (written once, here), config lookups,
+# the config subtrees each stage receives (the sections the algorithm registry
+# daqd.algorithms names), and the daqd sources each stage runs (listed as inputs so that
+# an edit reruns exactly the stages it affects; see notes/workflow.md).
 
 import importlib.util
 import json
+import re
 from pathlib import Path
+from types import SimpleNamespace
 
 from snakemake.exceptions import WorkflowError
 from snakemake.logging import logger
+
+from daqd.algorithms import ALGORITHMS, sections_of
+
+# Every result path, once. Rules use these patterns as outputs; inputs and targets
+# fill them in with expand() or .format().
+PATH = SimpleNamespace(
+    omni_run="results/discovery/omni/{algo}/seed{seed}/run.h5",
+    model="results/discovery/omni/{algo}/seed{seed}/model.h5",
+    forward_run="results/discovery/forward/{baseline}/seed{seed}/run.h5",
+    transfer="results/transfer/seed{seed}/transfer.h5",
+    trial="results/navigation/{repertoire}/{damage}/{world}/seed{seed}/trial.h5",
+)
 
 SEEDS = [int(s) for s in config["seeds"]]
 WORKERS = int(config["workers"])
 OMNI_ALGOS = list(config["sample_efficiency"]["algorithms"])
 BUDGET = config["sample_efficiency"]["budget"]
+# the algorithms whose job also writes a dynamics model (DA-QD: Table I reuses it)
+MODEL_WRITERS = [name for name, a in ALGORITHMS.items() if a.writes_model]
 CONTINUAL = config["continual"]
 NAV = config["navigation"]
 NAV_REPERTOIRES = list(NAV["repertoires"])
 NAV_DAMAGES = [str(d) for d in NAV["damages"]]
 NAV_WORLDS = list(NAV["worlds"])
 # QD@B: the snapshot of the long omni QD run at B real evaluations (not another run).
-QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET["daqd"])
+QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 
 
 def _check_config():
     """Cross-field checks the JSON schema cannot express."""
+    needed = set(OMNI_ALGOS) | {"daqd"} | ({"qd"} if {"qd", "qd_upper"} & set(NAV_REPERTOIRES) else set())
+    missing = sorted(needed - set(BUDGET))
+    if missing:
+        raise WorkflowError(
+            f"sample_efficiency.budget has no entry for {missing}: give each algorithm in "
+            f"sample_efficiency.algorithms (and daqd, qd, which Table I and navigation use) a budget"
+        )
     if "qd" in NAV_REPERTOIRES and QD_SNAPSHOT > BUDGET["qd"]:
         raise WorkflowError(
             f"navigation.qd_snapshot (QD@B, B = {QD_SNAPSHOT}) exceeds "
@@ -37,6 +61,10 @@ def _check_config():
 
 
 _check_config()
+
+
+def _one_of(names):
+    return "|".join(re.escape(n) for n in sorted(names, key=len, reverse=True))
 
 
 wildcard_constraints:
@@ -94,24 +122,32 @@ def sources(*parts):
 # only parses arguments, and listing it would rerun every stage for a change to one
 # subcommand (after changing what a stage's options mean, use `-R <rule>`); inspect.py
 # and benchmarks/ are not run by any rule.
-CORE = ("__init__.py", "config.py", "h5.py")
+CORE = ("__init__.py", "config.py", "h5.py", "rng.py")
 SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
+# the loop and the registry; models/config.py holds the model sections the registry knows
+LOOP = ("qd", "experiment.py", "algorithms.py", "models/__init__.py", "models/config.py")
 STAGE_SOURCES = {
-    # random / QD: no model code (M-QD and DA-QD add models/)
-    "discover": CORE + SIMULATION + ("qd", "experiment.py"),
-    "discover_model": CORE + SIMULATION + ("qd", "experiment.py", "models"),
-    "transfer": CORE + SIMULATION + ("qd", "models", "transfer.py"),
+    # an algorithm's job adds the parts its registry entry lists (M-QD, DA-QD: models/)
+    "discover": CORE + SIMULATION + LOOP,
+    "transfer": CORE + SIMULATION + LOOP + ("models", "transfer.py"),
     "navigate": CORE + SIMULATION + ("qd", "navigation"),
-    "aggregate": CORE + ("aggregate.py",),
+    "aggregate": CORE + ("aggregate.py", "algorithms.py"),
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
-    "plot": CORE + ("plots.py",),
-    "plot_paths": CORE + ("plots.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
+    "plot": CORE + ("plots.py", "algorithms.py"),  # labels and colours
+    "plot_paths": CORE + ("plots.py", "algorithms.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
 }
-UNTRACKED_SOURCES = ("cli.py", "inspect.py", "benchmarks")
+# not run by any rule: cli.py only parses arguments (listing it would rerun every stage
+# for a change to one subcommand); the rest serves inspect, benchmarks and the schema
+UNTRACKED_SOURCES = ("cli.py", "inspect.py", "accuracy.py", "schema.py", "benchmarks")
 
 
 def stage_sources(stage):
     return sources(*STAGE_SOURCES[stage])
+
+
+def algorithm_sources(algo):
+    """What a discovery job of `algo` runs: the loop plus its registry entry's parts."""
+    return sources(*STAGE_SOURCES["discover"], *ALGORITHMS[algo].sources)
 
 
 # --------------------------------------------------------------------------------------
@@ -124,28 +160,22 @@ def to_json(obj):
     return json.dumps(obj, sort_keys=True, separators=(",", ":"))
 
 
+def section_config(section, task):
+    """A config section as the CLI receives it; the archive is per task."""
+    if section == "archive":
+        return config["tasks"][task]["archive"]
+    return config.get(section) or {}
+
+
 def discovery_config(task, algo):
-    """Only the subtrees `algo` reads, so that e.g. an ensemble edit reruns DA-QD only."""
-    cfg = {
-        "sim": config["sim"],
-        "archive": config["tasks"][task]["archive"],
-        "discovery": config["discovery"],
-    }
-    if algo == "daqd":
-        cfg["ensemble"] = config["ensemble"]
-        cfg["training"] = config["training"]
-    elif algo == "mqd":
-        cfg["direct"] = config["direct"]
-    return cfg
+    """Only the sections `algo` reads (its registry entry), so that e.g. an ensemble
+    edit reruns DA-QD only."""
+    return {section: section_config(section, task) for section in sections_of(algo)}
 
 
 def transfer_config():
-    return {
-        "sim": config["sim"],
-        "archive": config["tasks"]["forward"]["archive"],
-        "discovery": config["discovery"],
-        "few_shot": CONTINUAL["few_shot"],
-    }
+    # QD in imagination: the sections QD reads, on the forward task
+    return {**discovery_config("forward", "qd"), "few_shot": CONTINUAL["few_shot"]}
 
 
 def navigation_config():
@@ -165,19 +195,19 @@ def omni_snapshot_args(algo):
 
 
 def omni_run(algo, seed):
-    return f"results/discovery/omni/{algo}/seed{seed}/run.h5"
+    return PATH.omni_run.format(algo=algo, seed=seed)
 
 
 def daqd_model(seed):
-    return f"results/discovery/omni/daqd/seed{seed}/model.h5"
+    return PATH.model.format(algo="daqd", seed=seed)
 
 
 def transfer_file(seed):
-    return f"results/transfer/seed{seed}/transfer.h5"
+    return PATH.transfer.format(seed=seed)
 
 
 def forward_run(baseline, seed):
-    return f"results/discovery/forward/{baseline}/seed{seed}/run.h5"
+    return PATH.forward_run.format(baseline=baseline, seed=seed)
 
 
 def forward_inputs(wildcards):
@@ -209,10 +239,4 @@ def repertoire_snapshot(wildcards):
 
 
 def navigation_trials():
-    return [
-        f"results/navigation/{rep}/{damage}/{world}/seed{seed}/trial.h5"
-        for rep in NAV_REPERTOIRES
-        for damage in NAV_DAMAGES
-        for world in NAV_WORLDS
-        for seed in SEEDS
-    ]
+    return expand(PATH.trial, repertoire=NAV_REPERTOIRES, damage=NAV_DAMAGES, world=NAV_WORLDS, seed=SEEDS)

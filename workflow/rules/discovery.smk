@@ -1,20 +1,22 @@
-# Skill discovery: the omni task for Fig. 3 (random / QD / M-QD / DA-QD), and the QD
-# baselines of Table I on the forward task. One job = one algorithm x one seed.
+# Skill discovery: the omni task for Fig. 3 (every algorithm of the registry
+# daqd.algorithms listed in sample_efficiency.algorithms), and the QD baselines of
+# Table I on the forward task. One job = one algorithm x one seed.
 
 
 rule discover:
-    """Model-free and M-QD baselines on the omni task. The QD run also stores the QD@B
-    snapshot that navigation uses (and its final archive is QD@upper)."""
+    """Every omni algorithm that writes no model file (random, QD, M-QD, MAP-Elites, ...).
+    The QD run also stores the QD@B snapshot that navigation uses (and its final archive
+    is QD@upper)."""
     input:
-        code=lambda wc: stage_sources("discover_model" if wc.algo == "mqd" else "discover"),
+        code=lambda wc: algorithm_sources(wc.algo),
     output:
-        run="results/discovery/omni/{algo}/seed{seed}/run.h5",
+        run=PATH.omni_run,
     log:
         "logs/discover/omni_{algo}_seed{seed}.log",
     benchmark:
         "benchmarks/discover/omni_{algo}_seed{seed}.tsv"
     wildcard_constraints:
-        algo=r"random|qd|mqd",
+        algo=_one_of(set(ALGORITHMS) - set(MODEL_WRITERS)),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS
@@ -35,24 +37,26 @@ rule discover_daqd:
     """DA-QD on the omni task: the repertoire of Fig. 3 and the dynamics model reused by
     Table I (transfer)."""
     input:
-        code=stage_sources("discover_model"),
+        code=algorithm_sources("daqd"),
     output:
-        run="results/discovery/omni/daqd/seed{seed}/run.h5",
-        model="results/discovery/omni/daqd/seed{seed}/model.h5",
+        run=PATH.omni_run,
+        model=PATH.model,
     log:
-        "logs/discover/omni_daqd_seed{seed}.log",
+        "logs/discover/omni_{algo}_seed{seed}.log",
     benchmark:
-        "benchmarks/discover/omni_daqd_seed{seed}.tsv"
+        "benchmarks/discover/omni_{algo}_seed{seed}.tsv"
+    wildcard_constraints:
+        algo=_one_of(MODEL_WRITERS),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS
     resources:
         mem_mb=lambda wc, attempt: 4000 * attempt,
     params:
-        budget=BUDGET["daqd"],
-        config_json=to_json(discovery_config("omni", "daqd")),
+        budget=lambda wc: BUDGET[wc.algo],
+        config_json=lambda wc: to_json(discovery_config("omni", wc.algo)),
     shell:
-        "daqd discover --task omni --algo daqd --budget {params.budget}"
+        "daqd discover --task omni --algo {wildcards.algo} --budget {params.budget}"
         " --seed {wildcards.seed} --workers {threads}"
         " --out {output.run} --model-out {output.model}"
         " --config-json {params.config_json:q} --no-progress"
@@ -63,9 +67,9 @@ rule discover_forward:
     """QD on the forward task: QD (Equivalent) and QD (Upp. Baseline) of Table I."""
     input:
         unpack(forward_inputs),
-        code=stage_sources("discover"),
+        code=algorithm_sources("qd"),
     output:
-        run="results/discovery/forward/{baseline}/seed{seed}/run.h5",
+        run=PATH.forward_run,
     log:
         "logs/discover/forward_{baseline}_seed{seed}.log",
     benchmark:

@@ -7,7 +7,7 @@ rule navigate:
         run=repertoire_run,
         code=stage_sources("navigate"),
     output:
-        trial="results/navigation/{repertoire}/{damage}/{world}/seed{seed}/trial.h5",
+        trial=PATH.trial,
     log:
         "logs/navigate/{repertoire}_{damage}_{world}_seed{seed}.log",
     benchmark:

@@ -7,7 +7,7 @@ rule transfer:
         model=lambda wc: daqd_model(wc.seed),
         code=stage_sources("transfer"),
     output:
-        transfer="results/transfer/seed{seed}/transfer.h5",
+        transfer=PATH.transfer,
     log:
         "logs/transfer/seed{seed}.log",
     benchmark:

@@ -1,0 +1,124 @@
+"""Emitters: how a generation's genotypes are proposed.
+
+An emitter is built from its settings and holds no run state: ``ask`` takes the
+archive, the number of genotypes wanted and the loop's generator (QDax's
+explicit key, pyribs' ask), so the run's state stays in one place
+(:class:`daqd.qd.discovery.Discovery`) and resumes exactly.
+
+``ask`` returns a :class:`Proposal`: the genotypes, where they came from, and,
+when a model chose them, what the model predicted for each (descriptor,
+fitness, disagreement); the loop records those beside the real outcome.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from daqd.hexapod.controller import N_PARAMS
+from daqd.qd.variation import emit, random_genotypes
+
+#: where a proposal came from (the run file's ``/metrics/source`` column)
+SOURCES = ("random", "variation", "imagination")
+
+
+@dataclass
+class Proposal:
+    genotypes: np.ndarray
+    source: str
+    #: a model's predictions for each genotype: descriptors (B, D), fitness (B,), disagreement (B,)
+    predicted: dict[str, np.ndarray] | None = None
+    #: per-proposal statistics for the metrics row (imagined generations, imagined archive size)
+    stats: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.source not in SOURCES:
+            raise ValueError(f"unknown proposal source {self.source!r}; known: {list(SOURCES)}")
+
+    def __len__(self) -> int:
+        return len(self.genotypes)
+
+    def head(self, n: int) -> "Proposal":
+        """The first ``n`` genotypes (the budget or a snapshot cuts a generation)."""
+        predicted = None if self.predicted is None else {k: v[:n] for k, v in self.predicted.items()}
+        return Proposal(self.genotypes[:n], self.source, predicted, dict(self.stats))
+
+
+class Emitter(Protocol):
+    def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
+        """Propose up to ``n`` genotypes for real evaluation (an imagination
+        emitter may propose more or fewer: the loop cuts to the room left)."""
+
+
+@dataclass(frozen=True)
+class RandomEmitter:
+    """Uniform genotypes in [0, 1]^36: random search, and every algorithm's initialisation."""
+
+    genotype_dim: int = N_PARAMS
+
+    def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
+        return Proposal(random_genotypes(n, self.genotype_dim, rng), "random")
+
+
+@dataclass(frozen=True)
+class IsoLineEmitter:
+    """Uniform parent selection from the archive, then Iso+LineDD variation."""
+
+    iso_sigma: float = 0.01
+    line_sigma: float = 0.2
+
+    def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
+        genotypes = emit(archive.genotypes, n, rng, iso_sigma=self.iso_sigma, line_sigma=self.line_sigma)
+        return Proposal(genotypes, "variation")
+
+
+@dataclass(frozen=True)
+class ImaginationEmitter:
+    """DA-QD and M-QD: QD in imagination, through a surrogate, from a copy of the
+    real archive, until ``min_additions`` imagined additions or ``max_generations``
+    imagined generations of ``batch_size``. Proposes every genotype ever accepted
+    into the imagined archive (also those replaced later in imagination: the
+    authors evaluate them all), with the surrogate's predictions.
+
+    When nothing was accepted it proposes an ordinary generation of ``fallback``
+    (source "variation"), unless ``stop_on_empty`` (the paper's stopping rule),
+    when it proposes nothing and the loop ends the run.
+    """
+
+    surrogate: object
+    variation: IsoLineEmitter
+    batch_size: int = 200
+    min_additions: int = 100
+    #: None: no cap (the authors' code)
+    max_generations: int | None = 1000
+    stop_on_empty: bool = False
+
+    def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
+        imagined = archive.copy()
+        accepted, predicted = [], []
+        n_added = generations = 0
+        cap = float("inf") if self.max_generations is None else self.max_generations
+        while n_added < self.min_additions and generations < cap:
+            offspring = self.variation.ask(imagined, self.batch_size, rng).genotypes
+            desc, fit, dis = self.surrogate.predict(offspring)
+            status = imagined.add(offspring, desc, fit, extra={"disagreement": dis[:, None]})
+            keep = status > 0
+            accepted.append(offspring[keep])
+            predicted.append((desc[keep], fit[keep], dis[keep]))
+            n_added += int(keep.sum())
+            generations += 1
+        stats = {"imagined_generations": generations, "imagined_size": len(imagined),
+                 "model_evals": generations * self.batch_size}
+        if n_added == 0:
+            if self.stop_on_empty:
+                return Proposal(np.empty((0, archive.genotypes.shape[1])), "imagination", None, stats)
+            # nothing looked promising within the generation cap: spend one
+            # ordinary generation for real rather than stall the budget
+            fallback = self.variation.ask(archive, min(self.batch_size, n), rng)
+            fallback.stats = stats
+            return fallback
+        desc, fit, dis = (np.concatenate(parts) for parts in zip(*predicted))
+        return Proposal(np.concatenate(accepted), "imagination",
+                        {"descriptors": desc, "fitness": fit, "disagreement": dis}, stats)

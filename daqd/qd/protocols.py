@@ -1,0 +1,120 @@
+"""The contracts the discovery loop relies on, and nothing more.
+
+- :class:`Archive`: what the loop, the run files and the metrics use of an
+  archive. Implementations: ``daqd.qd.archive.UnstructuredArchive`` (DA-QD's,
+  Cully & Demiris) and ``daqd.qd.grid.GridArchive`` (MAP-Elites).
+- :class:`Surrogate`: what a model-based algorithm plugs in (DA-QD's dynamics
+  ensemble, M-QD's direct model; ``daqd.models.surrogates``), including what
+  ``daqd.experiment`` needs to checkpoint the run and write the model file.
+- The emitter protocol lives beside its implementations (``daqd.qd.emitters``).
+
+``tests/test_discovery.py`` checks that every implementation, and every test
+fake, has the members and parameters these protocols declare.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from daqd.trajectory import Trajectory
+
+
+@runtime_checkable
+class Archive(Protocol):
+    """Entries of (genotype, descriptor, fitness) plus named per-entry ``extra``
+    float columns (``outcome`` (3), ``disagreement`` (1) in a discovery run).
+
+    Rows never move: a new entry is appended, a replacing one takes its
+    predecessor's row. Array properties are read-only views, valid until the
+    next ``add``.
+    """
+
+    def __len__(self) -> int: ...
+
+    @property
+    def genotypes(self) -> np.ndarray: ...
+
+    @property
+    def descriptors(self) -> np.ndarray: ...
+
+    @property
+    def fitness(self) -> np.ndarray: ...
+
+    @property
+    def extra(self) -> dict[str, np.ndarray]: ...
+
+    def add(self, genotypes, descriptors, fitness, extra: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """Insert a batch in order, as if one candidate at a time; int8 statuses
+        (0 rejected, 1 added, 2 replaced). Missing extra columns are NaN."""
+
+    def copy(self) -> "Archive":
+        """An independent deep copy (the imagined archive of an iteration)."""
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Entries as plain arrays: genotypes, descriptors, fitness and one
+        ``(N, width)`` array per extra column (the run file's ``/archive``)."""
+
+    def restore(self, state: Mapping[str, np.ndarray]) -> "Archive":
+        """A new archive with this one's settings holding ``state``'s entries,
+        which then behaves exactly as the archive that wrote ``state``."""
+
+
+@runtime_checkable
+class Surrogate(Protocol):
+    """A model that predicts what the simulator would return."""
+
+    def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Imagined descriptors (B, D), fitness (B,) and disagreement (B,)."""
+
+    def observe(self, genotypes, trajectory: Trajectory, descriptors, fitness) -> None:
+        """Every real evaluation, in order."""
+
+    def maybe_train(self, iteration: int, archive: Archive) -> dict | None:
+        """Train if due; return what happened (``holdout_loss``, ...) or None."""
+
+    @property
+    def n_trainings(self) -> int:
+        """Training calls so far (a prediction is credited to the latest one)."""
+
+    def state(self) -> dict:
+        """Everything needed to resume bit for bit (picklable)."""
+
+    def load_state(self, state: dict) -> None: ...
+
+    def model_state(self) -> dict:
+        """The fitted model alone, as arrays (a model file's ``/model``, its snapshots)."""
+
+    def model_arrays(self) -> dict:
+        """Everything a model file holds besides snapshots: ``model``,
+        ``training_history`` and what the model needs to be used (``start_state``)."""
+
+    def summary(self) -> dict:
+        """For inspect and progress: ``kind``, ``architecture``, ``trainings``, losses."""
+
+
+def missing_members(obj, protocol) -> list[str]:
+    """The members of ``protocol`` that ``obj`` (an instance or a class) lacks,
+    or whose parameters differ by name (a checked contract, not just duck typing)."""
+    import inspect
+
+    missing = []
+    for name in sorted(protocol.__protocol_attrs__ if hasattr(protocol, "__protocol_attrs__")
+                       else (n for n in vars(protocol) if not n.startswith("_") or n == "__len__")):
+        if name.startswith("_") and name != "__len__":
+            continue
+        want = inspect.getattr_static(protocol, name)
+        have = inspect.getattr_static(obj if isinstance(obj, type) else type(obj), name, None)
+        if have is None and not isinstance(obj, type):
+            have = getattr(obj, name, None)
+        if have is None:
+            missing.append(name)
+            continue
+        if callable(want) and callable(have) and not isinstance(want, property):
+            want_params = list(inspect.signature(want).parameters)[1:]
+            have_params = list(inspect.signature(have).parameters)
+            have_params = have_params[1:] if have_params and have_params[0] == "self" else have_params
+            if [p for p in want_params] != have_params[: len(want_params)]:
+                missing.append(f"{name}{tuple(want_params)}")
+    return missing

@@ -35,8 +35,10 @@ rule all:
     input:
         rules.table1.output.csv,
         rules.sample_efficiency.output.csv,
+        rules.sample_efficiency_ratio.output.csv if MODEL_BASED else [],
         rules.navigation_table.output.csv,
         rules.plot_sample_efficiency.output.png,
         rules.plot_repertoire.output.png,
         rules.plot_navigation.output.png,
         rules.plot_navigation_paths.output.png,
+        rules.plot_model_accuracy.output.png if MODEL_BASED else [],

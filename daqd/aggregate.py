@@ -164,6 +164,79 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
     return table
 
 
+# --- the sample-efficiency ratio -------------------------------------------------------
+
+#: the paper's headline: DA-QD at 5e4 evaluations is about as good as QD at 1e6 (about 20x)
+PAPER_RATIO = {"budget": 50_000, "ratio": 20}
+RATIO_METRICS = ("qd_score", "size")
+RATIO_REFERENCE = "qd"
+
+
+def evals_to_reach(n_evals: np.ndarray, values: np.ndarray, target: float) -> int | None:
+    """The first evaluation count of a (step) curve at which it reaches ``target``;
+    None if it never does."""
+    hit = np.flatnonzero(np.asarray(values) >= target)
+    return int(np.asarray(n_evals)[hit[0]]) if len(hit) else None
+
+
+def sample_efficiency_ratio(long: pd.DataFrame, reference: str = RATIO_REFERENCE) -> pd.DataFrame:
+    """For every model-based run (budget B = its real evaluations) and metric: the
+    real evaluations the ``reference`` run of the same seed needs to reach the same
+    final value, divided by B; "> R/B" when the reference (R evaluations) never
+    gets there. One row per run and metric, then one median row per algorithm and
+    metric (seed "median"), whose value is a lower bound when the median seed is one."""
+    from daqd.algorithms import ALGORITHMS
+
+    rows = []
+    refs = {seed: g.sort_values("n_evals") for seed, g in long[long.algorithm == reference].groupby("seed")}
+    model_based = [a for a in sorted(set(long.algorithm)) if a in ALGORITHMS and ALGORITHMS[a].model_based]
+    for algo in model_based:
+        for seed, run in long[long.algorithm == algo].groupby("seed"):
+            if seed not in refs:
+                raise ValueError(f"no {reference} run with seed {seed} to compare {algo} seed {seed} with")
+            ref = refs[seed]
+            final = run.sort_values("n_evals").iloc[-1]
+            budget, ref_budget = int(final.n_evals), int(ref.n_evals.max())
+            for metric in RATIO_METRICS:
+                needed = evals_to_reach(ref.n_evals.to_numpy(), ref[metric].to_numpy(), float(final[metric]))
+                rows.append({
+                    "algorithm": algo, "seed": str(seed), "metric": metric, "budget": budget,
+                    "target": float(final[metric]), "reference": reference, "reference_budget": ref_budget,
+                    "reference_evals": needed, "reached": needed is not None,
+                    "ratio": needed / budget if needed is not None else np.nan,
+                    "ratio_bound": ref_budget / budget,
+                    "ratio_text": f"{needed / budget:.2f}" if needed is not None else f"> {ref_budget / budget:.2f}",
+                    "source": final.source, "reference_source": ref.source.iloc[0],
+                })
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table
+    medians = []
+    for (algo, metric), g in table.groupby(["algorithm", "metric"], sort=False):
+        # an unreached seed counts as +inf: the median is then a lower bound or unknown
+        values = np.where(g.reached, g.ratio, np.inf)
+        med = float(np.median(values))
+        bounded = not np.isfinite(med)
+        medians.append({
+            "algorithm": algo, "seed": "median", "metric": metric, "budget": int(g.budget.median()),
+            "target": float(g.target.median()), "reference": reference,
+            "reference_budget": int(g.reference_budget.min()), "reference_evals": np.nan,
+            "reached": not bounded, "ratio": med if not bounded else np.nan,
+            "ratio_bound": float(g.ratio_bound.min()),
+            "ratio_text": f"{med:.2f}" if not bounded else f"> {g.ratio_bound.min():.2f}",
+            "source": f"{len(g)} runs", "reference_source": "",
+        })
+    return pd.concat([table, pd.DataFrame(medians)], ignore_index=True)
+
+
+def write_sample_efficiency_ratio(runs, out) -> pd.DataFrame:
+    table = sample_efficiency_ratio(sample_efficiency_long(runs))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out, index=False)
+    return table
+
+
 # --- navigation -------------------------------------------------------------------
 
 # termination says why a trial ended (goal, collision, out_of_map, cap); contacts counts

@@ -207,6 +207,10 @@ def cmd_aggregate(args):
         print(aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out).to_string(index=False))
     elif args.table == "sample-efficiency":
         aggregate.write_sample_efficiency(args.runs, args.out)
+    elif args.table == "sample-efficiency-ratio":
+        table = aggregate.write_sample_efficiency_ratio(args.runs, args.out)
+        if not table.empty:
+            print(table[table.seed == "median"][["algorithm", "metric", "budget", "ratio_text"]].to_string(index=False))
     else:
         aggregate.write_navigation(args.trials, args.out)
     print(args.out)
@@ -223,6 +227,11 @@ def _add_aggregate(sub):
     a = t.add_parser("sample-efficiency", help="Fig. 3 curves: median and quartiles over seeds per algorithm")
     a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5")
     a.add_argument("--out", required=True)
+    a = t.add_parser("sample-efficiency-ratio",
+                     help="for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, / its budget")
+    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
+                   help="the model-based runs and the QD runs of the same seeds")
+    a.add_argument("--out", required=True)
     a = t.add_parser("navigation", help="one row per navigation trial")
     a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
     a.add_argument("--out", required=True)
@@ -238,6 +247,8 @@ def cmd_plot(args):
         plots.repertoire(args.run, args.out)
     elif args.figure == "navigation":
         plots.navigation(args.csv, args.out)
+    elif args.figure == "model-accuracy":
+        plots.model_accuracy(args.runs, args.out)
     else:
         plots.navigation_paths(args.csv, args.out)
     print(args.out)
@@ -254,6 +265,10 @@ def _add_plot(sub):
     a.add_argument("--out", required=True)
     a = f.add_parser("navigation", help="Fig. 5 box plots from results/navigation.csv")
     a.add_argument("--csv", required=True)
+    a.add_argument("--out", required=True)
+    a = f.add_parser("model-accuracy", help="predicted vs real outcomes of model-chosen skills, error per training call")
+    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
+                   help="M-QD / DA-QD run files (the first of each algorithm gives the arrow panels)")
     a.add_argument("--out", required=True)
     a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
     a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")

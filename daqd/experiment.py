@@ -187,6 +187,7 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
     }
     if run.surrogate is not None:
         arrays["predictions"] = run.predictions_table()
+        arrays["trainings"] = run.trainings_table()
     attrs = {
         "task": run.task.name,
         "algo": run.algo,

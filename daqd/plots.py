@@ -173,3 +173,75 @@ def navigation_paths(csv, out):
         ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False,
                   title="median trial: actions", title_fontsize=6)
     return _save(fig, out)
+
+
+def _prediction_records(run_path):
+    from daqd import h5
+
+    content = h5.read_file(run_path, "daqd.run")
+    if "predictions" not in content.data:
+        raise ValueError(f"{run_path}: {content.attrs['algo']} run without prediction records (not model-based)")
+    return content
+
+
+def model_accuracy(runs, out, example: dict | None = None):
+    """Where the model said a skill would end vs where it did: for one run per
+    model-based algorithm (``example``: algorithm -> run file; default the first
+    of each), arrows from predicted to real final positions of the skills of its
+    first and last model-chosen iterations; then, over every run, the median
+    descriptor error per training call against the real evaluations the model
+    had seen (x 300 transitions for DA-QD)."""
+    from daqd.accuracy import descriptor_error
+    from daqd.tasks import OMNI_HALF_RANGE
+
+    contents = [_prediction_records(r) for r in runs]
+    by_algo: dict[str, list] = {}
+    for c in contents:
+        by_algo.setdefault(c.attrs["algo"], []).append(c)
+    algos = [a for a in LABELS if a in by_algo]
+    example = example or {}
+    fig, axes = plt.subplots(len(algos), 3, figsize=(11, 3.6 * len(algos)), squeeze=False, layout="constrained")
+    for i, algo in enumerate(algos):
+        chosen = next((c for c in by_algo[algo] if str(c.path) == str(example.get(algo))), by_algo[algo][0])
+        p = chosen.data["predictions"]
+        l = (chosen.config.get("archive") or {}).get("l") or float("nan")
+        iterations = np.unique(p["iteration"])
+        for j, label in enumerate(("first", "last")):
+            ax = axes[i][j]
+            if len(iterations) == 0:
+                ax.set_axis_off()
+                continue
+            it = iterations[0] if label == "first" else iterations[-1]
+            m = p["iteration"] == it
+            # omni descriptor (x + 1.5) / 3 back to metres
+            pred = p["predicted_descriptors"][m] * 2 * OMNI_HALF_RANGE - OMNI_HALF_RANGE
+            real = p["descriptors"][m] * 2 * OMNI_HALF_RANGE - OMNI_HALF_RANGE
+            ax.quiver(pred[:, 0], pred[:, 1], real[:, 0] - pred[:, 0], real[:, 1] - pred[:, 1], angles="xy",
+                      scale_units="xy", scale=1, width=0.003, color="0.5", zorder=1)
+            ax.scatter(*pred.T, s=7, color=COLOURS[algo], alpha=0.5, label="predicted", zorder=2)
+            ax.scatter(*real.T, s=7, color="k", label="real", zorder=3)
+            err = np.median(descriptor_error({k: v[m] for k, v in p.items()}))
+            ax.set_title(f"{LABELS[algo]} seed {chosen.seed}, {label} model-chosen iteration ({int(it)}):\n"
+                         f"{int(m.sum())} skills, median error {err / l:.1f} l", fontsize=8)
+            ax.set_aspect("equal")
+            ax.set_xlabel("final x (m)")
+            ax.set_ylabel("final y (m)")
+            ax.grid(alpha=0.3)
+            if j == 0:
+                ax.legend(fontsize=7, frameon=False)
+        ax = axes[i][2]
+        for c in by_algo[algo]:
+            p, trainings = c.data["predictions"], c.data["trainings"]
+            l = (c.config.get("archive") or {}).get("l") or float("nan")
+            err = descriptor_error(p)
+            calls = np.unique(p["training_call"])
+            seen = np.asarray(trainings["n_evals"])[calls]
+            med = [np.median(err[p["training_call"] == k]) / l for k in calls]
+            ax.plot(seen, med, "-o", ms=3, color=COLOURS[algo], alpha=0.8, label=f"seed {c.seed}")
+        ax.set_xlabel("real evaluations seen by the model" + (" (x 300 transitions)" if algo == "daqd" else ""))
+        ax.set_ylabel("median descriptor error (units of l)")
+        ax.set_title(f"{LABELS[algo]}: error per training call", fontsize=8)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, frameon=False)
+    return _save(fig, out)

@@ -75,10 +75,6 @@ class PerfectSurrogate:
         self.observed = state["observed"]
         self.trainings = list(state["trainings"])
 
-    @property
-    def n_trainings(self):
-        return len(self.trainings)
-
     def model_state(self):
         return {"observed": np.int64(self.observed)}
 

@@ -165,6 +165,9 @@ def test_prediction_records_match_what_was_predicted_and_evaluated():
     assert 0.005 < noise.std() < 0.04
     assert np.all(p["training_call"] >= 0) and np.all(np.diff(p["training_call"]) >= 0)
     assert p["training_call"].max() < len(sur.trainings)
+    trainings = run.trainings_table()
+    np.testing.assert_array_equal(trainings["iteration"], sur.trainings)
+    assert np.all(np.diff(trainings["n_evals"]) > 0) and trainings["n_evals"][-1] <= run.n_evals
     assert set(np.unique(p["status"])) <= {0, 1, 2}
     # true/false positives are the statuses of those records, iteration by iteration
     for it in np.unique(p["iteration"]):

@@ -142,3 +142,75 @@ def test_final_rows_are_listed_by_algorithm_then_seed(tmp_path):
     final = pd.read_csv(tmp_path / "se_final.csv")
     assert list(zip(final.algorithm, final.seed)) == [("qd", 0), ("qd", 1), ("qd", 2), ("random", 0), ("random", 1)]
     assert list(final.n_evals) == [500, 400, 300, 300, 500]
+
+
+def test_sample_efficiency_ratio_reads_the_reference_curve():
+    from daqd.aggregate import evals_to_reach, sample_efficiency_ratio
+
+    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 2.0) == 300
+    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 3.5) is None
+
+    def curve(algo, seed, n, qd, size):
+        return pd.DataFrame({"algorithm": algo, "seed": seed, "n_evals": n, "qd_score": qd, "size": size,
+                             "source": f"{algo}{seed}.h5"})
+
+    long = pd.concat([
+        curve("qd", 0, [100, 1000, 2000, 3000], [1.0, 5.0, 9.0, 12.0], [1, 5, 9, 12]),
+        curve("qd", 1, [100, 1000, 2000], [1.0, 4.0, 6.0], [1, 4, 6]),
+        curve("daqd", 0, [100, 1000], [1.0, 9.0], [1, 12]),   # QD needs 2000 and 3000
+        curve("daqd", 1, [100, 1000], [1.0, 8.0], [1, 4]),    # QD never reaches 8; size at 1000
+        curve("random", 0, [100], [0.5], [1]),                 # not model-based: no row
+    ])
+    t = sample_efficiency_ratio(long)
+    row = t.set_index(["algorithm", "seed", "metric"])
+    assert row.loc[("daqd", "0", "qd_score"), "ratio"] == 2.0
+    assert row.loc[("daqd", "0", "size"), "ratio"] == 3.0
+    assert not row.loc[("daqd", "1", "qd_score"), "reached"]
+    assert row.loc[("daqd", "1", "qd_score"), "ratio_text"] == "> 2.00"
+    assert row.loc[("daqd", "1", "size"), "ratio"] == 1.0
+    # the median of {2, > 2} is a lower bound; of {3, 1} it is 2
+    assert row.loc[("daqd", "median", "qd_score"), "ratio_text"] == "> 2.00"
+    assert row.loc[("daqd", "median", "size"), "ratio"] == 2.0
+    assert set(t.algorithm) == {"daqd"}
+    with pytest.raises(ValueError, match="no qd run with seed 5"):
+        sample_efficiency_ratio(pd.concat([long, curve("mqd", 5, [100], [1.0], [1])]))
+
+
+def test_ratio_and_accuracy_from_run_files(tmp_path):
+    from daqd.accuracy import per_training_call
+    from daqd.aggregate import write_sample_efficiency_ratio
+    from daqd.plots import model_accuracy
+
+    paths = []
+    for algo in ("qd", "daqd"):
+        run = small_run(0, 900, algo=algo)
+        paths.append(write_run(tmp_path / f"{algo}.h5", run, {"archive": {"l": 0.05}}))
+    table = write_sample_efficiency_ratio(paths, tmp_path / "ratio.csv")
+    assert len(table) == 4 and (tmp_path / "ratio.csv").exists()
+    content = h5.read_file(paths[1], "daqd.run")
+    calls = per_training_call(content.data["predictions"], 0.05)
+    assert sum(c["records"] for c in calls) == len(content.data["predictions"]["iteration"]) > 0
+    out = model_accuracy([paths[1]], tmp_path / "acc.png")
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="without prediction records"):
+        model_accuracy([paths[0]], tmp_path / "no.png")
+
+
+def test_per_training_call_summary_on_known_records():
+    from daqd.accuracy import per_training_call
+
+    err = np.array([0.01, 0.02, 0.03, 0.04, 0.1, 0.2])
+    pred = {
+        "iteration": np.array([1, 1, 2, 2, 3, 3]), "training_call": np.array([0, 0, 0, 0, 1, 1]),
+        "status": np.array([1, 0, 2, 0, 0, 0]),
+        "predicted_descriptors": np.stack([err, np.zeros(6)], 1), "descriptors": np.zeros((6, 2)),
+        "predicted_fitness": np.array([0.0, 0, 0, 0, 1, 1]), "fitness": np.array([0.5, 0.5, 0.5, 0.5, 0, 0]),
+        "disagreement": err * 3,
+    }
+    first, second = per_training_call(pred, l=0.01)
+    assert first["records"] == 4 and first["iterations"] == [1, 2]
+    assert first["descriptor_error_median"] == pytest.approx(0.025)
+    assert first["descriptor_error_median_l"] == pytest.approx(2.5)
+    assert first["fitness_error_median"] == 0.5 and first["true_positive_rate"] == 0.5
+    assert first["disagreement_error_rho"] == pytest.approx(1.0)
+    assert second["disagreement_error_rho"] is None  # two records: undefined

@@ -126,6 +126,8 @@ def expected_jobs(config: dict) -> dict[str, int]:
         "plot_repertoire": 1,
         "plot_navigation": 1,
         "plot_navigation_paths": 1,
+        "sample_efficiency_ratio": int(bool({"mqd", "daqd"} & set(algos))),
+        "plot_model_accuracy": int(bool({"mqd", "daqd"} & set(algos))),
         "all": 1,
     }
 
@@ -365,7 +367,7 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
     with open(wf / "daqd/plots.py", "a") as f:
         f.write("\n# edited\n")
     assert dry_run(wf, *cf) == {"plot_sample_efficiency": 1, "plot_repertoire": 1, "plot_navigation": 1,
-                                "plot_navigation_paths": 1, "all": 1}
+                                "plot_navigation_paths": 1, "plot_model_accuracy": 1, "all": 1}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/navigation/__init__.py", "a") as f:
@@ -396,7 +398,8 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
     assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
     # the M-QD surrogate: the M-QD run and Fig. 3 only
     assert with_override("direct.yaml", {"direct": {"hidden": 8}}) == {
-        "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "all": 1,
+        "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "sample_efficiency_ratio": 1,
+        "plot_model_accuracy": 1, "all": 1,
     }
     # few-shot count: transfer, then Table I (QD (Equivalent) reads the transfer file)
     assert with_override("few.yaml", {"continual": {"few_shot": 3}}) == {
@@ -470,10 +473,12 @@ def test_smoke_artefacts(smoke):
     b = merged_config(SMOKE)["sample_efficiency"]["budget"]["daqd"]
     with h5py.File(smoke / "results/discovery/omni/qd/seed0/run.h5", "r") as f:
         assert f"eval_{b}" in f["snapshots"]  # QD@B for navigation
-    for csv in ("sample_efficiency", "navigation"):
+    for csv in ("sample_efficiency", "navigation", "sample_efficiency_ratio"):
         assert len(pd.read_csv(smoke / f"results/{csv}.csv")) > 0
+    ratio = pd.read_csv(smoke / "results/sample_efficiency_ratio.csv")
+    assert set(ratio.algorithm) == {"mqd", "daqd"} and "median" in set(ratio.seed.astype(str))
     assert len(pd.read_csv(smoke / "results/navigation.csv")) == expected_jobs(merged_config(SMOKE))["navigate"]
-    for png in ("sample_efficiency", "repertoire_omni", "navigation", "navigation_paths"):
+    for png in ("sample_efficiency", "repertoire_omni", "navigation", "navigation_paths", "model_accuracy"):
         assert (smoke / f"results/figures/{png}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for rule in ("discover", "transfer", "navigate"):
         assert list((smoke / "benchmarks" / rule).glob("*.tsv")), rule

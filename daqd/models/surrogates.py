@@ -159,10 +159,6 @@ class DynamicsSurrogate:
         self.log.record(iteration, info, info["n_transitions"])
         return _info(info, info["n_transitions"])
 
-    @property
-    def n_trainings(self) -> int:
-        return len(self.log.calls)
-
     def model_state(self) -> dict:
         """The ensemble alone (weights, normaliser, config)."""
         return self.model.state()
@@ -238,10 +234,6 @@ class DirectSurrogate:
         self.log.record(iteration, info, info["n_samples"])
         # n_transitions: the training examples, here archive members
         return _info(info, info["n_samples"])
-
-    @property
-    def n_trainings(self) -> int:
-        return len(self.log.calls)
 
     def model_state(self) -> dict:
         return self.model.state()

@@ -16,7 +16,8 @@ the budget, so a snapshot "at 50,000 evaluations" holds exactly 50,000.
 When an emitter proposes skills with a model's predictions, the loop keeps a
 prediction record per real evaluation (``/predictions`` in the run file):
 predicted descriptor, fitness and disagreement beside the real ones, the
-iteration and the training call whose model made the prediction.
+iteration and the training call whose model made the prediction; and one row
+per training call (``/trainings``: its iteration, the real evaluations seen).
 """
 
 from __future__ import annotations
@@ -98,6 +99,8 @@ class Discovery:
     snapshots: dict = field(default_factory=dict)
     last_train: dict | None = None
     predictions: list = field(default_factory=list)
+    #: (iteration, real evaluations seen) of every training call of the surrogate
+    trainings: list = field(default_factory=list)
 
     def __post_init__(self):
         if self.budget < 1:
@@ -127,7 +130,8 @@ class Discovery:
     def step(self) -> dict:
         """Run one iteration; returns its metrics row."""
         room = self._room()
-        training_call = -1 if self.surrogate is None else self.surrogate.n_trainings - 1
+        # the model that proposes now is the one of the latest training call
+        training_call = len(self.trainings) - 1
         proposal = self._ask(room)
         self.n_model_evals += int(proposal.stats.get("model_evals", 0))
         if "imagined_size" in proposal.stats:
@@ -151,6 +155,7 @@ class Discovery:
             info = self.surrogate.maybe_train(self.iteration, self.archive)
             if info is not None:
                 self.last_train = info
+                self.trainings.append((self.iteration, self.n_evals))
         if self.n_evals in self.snapshot_at:
             self.snapshots[self.n_evals] = archive_arrays(self.archive)
         self.finished = self.n_evals >= self.budget
@@ -194,6 +199,11 @@ class Discovery:
         table = np.asarray(self.metrics, dtype=float).reshape(-1, len(METRIC_COLUMNS))
         return {c: table[:, i] for i, c in enumerate(METRIC_COLUMNS)}
 
+    def trainings_table(self) -> dict[str, np.ndarray]:
+        """Per training call: its iteration and the real evaluations the model had seen."""
+        t = np.asarray(self.trainings, np.int64).reshape(-1, 2)
+        return {"iteration": t[:, 0].copy(), "n_evals": t[:, 1].copy()}
+
     def predictions_table(self) -> dict[str, np.ndarray]:
         """The prediction records as the run file stores them (``/predictions``)."""
         d = self.task.descriptor_dim
@@ -221,6 +231,7 @@ class Discovery:
             "snapshots": {f"eval_{k}": v for k, v in self.snapshots.items()},
             "last_train": dict(self.last_train) if self.last_train else None,
             "predictions": self.predictions_table(),
+            "trainings": np.asarray(self.trainings, np.int64).reshape(-1, 2),
             "surrogate": None if self.surrogate is None else self.surrogate.state(),
         }
 
@@ -238,6 +249,7 @@ class Discovery:
             "predicted_descriptors": np.asarray(p["predicted_descriptors"], np.float64),
             "descriptors": np.asarray(p["descriptors"], np.float64),
         }]
+        self.trainings = [tuple(int(v) for v in row) for row in np.asarray(state["trainings"])]
         if self.surrogate is not None:
             self.surrogate.load_state(state["surrogate"])
 

@@ -72,11 +72,8 @@ class Surrogate(Protocol):
         """Every real evaluation, in order."""
 
     def maybe_train(self, iteration: int, archive: Archive) -> dict | None:
-        """Train if due; return what happened (``holdout_loss``, ...) or None."""
-
-    @property
-    def n_trainings(self) -> int:
-        """Training calls so far (a prediction is credited to the latest one)."""
+        """Train if due; return what happened (``holdout_loss``, ...) or None
+        (the loop counts the training calls from these returns)."""
 
     def state(self) -> dict:
         """Everything needed to resume bit for bit (picklable)."""

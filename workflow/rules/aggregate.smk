@@ -45,6 +45,25 @@ rule sample_efficiency:
         "daqd aggregate sample-efficiency --runs {input.runs} --out {output.csv} > {log} 2>&1"
 
 
+rule sample_efficiency_ratio:
+    """The paper's headline as a result: the real evaluations QD (same seed) needs to
+    match each M-QD / DA-QD run, divided by that run's budget."""
+    input:
+        runs=model_based_runs(),
+        qd=expand(PATH.omni_run, algo="qd", seed=SEEDS),
+        code=stage_sources("aggregate"),
+    output:
+        csv="results/sample_efficiency_ratio.csv",
+    log:
+        "logs/aggregate/sample_efficiency_ratio.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd aggregate sample-efficiency-ratio --runs {input.runs} {input.qd} --out {output.csv} > {log} 2>&1"
+
+
 rule navigation_table:
     """Fig. 5 data: one row per navigation trial."""
     input:
@@ -145,3 +164,25 @@ rule plot_navigation_paths:
     threads: 1
     shell:
         "daqd plot navigation-paths --csv {input.csv} --out {output.png} > {log} 2>&1"
+
+
+rule plot_model_accuracy:
+    """Predicted vs real outcomes of the skills the models chose, and the error per
+    training call (DA-QD beside M-QD)."""
+    input:
+        runs=model_based_runs(),
+        code=stage_sources("plot"),
+    output:
+        png=report(
+            "results/figures/model_accuracy.png",
+            caption="../report/model_accuracy.rst",
+            category="Fig. 3: sample efficiency",
+        ),
+    log:
+        "logs/plot/model_accuracy.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot model-accuracy --runs {input.runs} --out {output.png} > {log} 2>&1"

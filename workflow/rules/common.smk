@@ -238,5 +238,16 @@ def repertoire_snapshot(wildcards):
     return f":{QD_SNAPSHOT}" if wildcards.repertoire == "qd" else ""
 
 
+MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
+
+
+def model_based_runs():
+    """The omni runs of the model-based algorithms of Fig. 3, the figure's seed first
+    (its runs give the arrow panels of the model-accuracy figure)."""
+    first = config["sample_efficiency"]["repertoire_figure"]["seed"]
+    seeds = [first] + [s for s in SEEDS if s != first]
+    return [omni_run(a, s) for a in MODEL_BASED for s in seeds]
+
+
 def navigation_trials():
     return expand(PATH.trial, repertoire=NAV_REPERTOIRES, damage=NAV_DAMAGES, world=NAV_WORLDS, seed=SEEDS)

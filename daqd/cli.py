@@ -10,8 +10,19 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import os
 import sys
 from pathlib import Path
+
+
+def deep_merge(base: dict, override: dict) -> dict:
+    """``override`` merged into ``base`` key by key at every depth (as Snakemake
+    merges --configfile): a section given in both keeps the keys only one has."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def _stage_config(args) -> dict:
@@ -24,24 +35,85 @@ def _stage_config(args) -> dict:
         path = Path(args.config)
         if not path.exists():
             raise ConfigError(f"--config {path}: no such file")
-        data = yaml.safe_load(path.read_text()) or {}
+        if not path.is_file():
+            raise ConfigError(f"--config {path}: not a file")
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as e:
+            where = getattr(e, "problem_mark", None)
+            at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
+            raise ConfigError(f"--config {path}: not valid YAML{at}: {getattr(e, 'problem', e)}") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"--config {path}: the stage config must be a mapping, got {type(data).__name__}")
     if getattr(args, "config_json", None):
         try:
-            data = {**data, **json.loads(args.config_json)}
+            extra = json.loads(args.config_json)
         except json.JSONDecodeError as e:
             raise ConfigError(f"--config-json is not valid JSON: {e}") from None
-    if not isinstance(data, dict):
-        raise ConfigError("the stage config must be a mapping")
+        if not isinstance(extra, dict):
+            raise ConfigError(f"--config-json: the stage config must be a JSON object, got {type(extra).__name__}")
+        data = deep_merge(data, extra)
     return data
 
 
-def _positive_int(text: str) -> int:
+#: the largest seed numpy's SeedSequence and an HDF5 int64 attribute both hold
+MAX_SEED = 2**63 - 1
+
+
+def _integer(text: str, what: str) -> int:
+    """An integer written plainly or in exponent notation (5e4); anything that is
+    not a whole number (1.5e0, 1e400, nan) is refused rather than truncated."""
     try:
-        value = int(float(text)) if "e" in text.lower() else int(text)
+        return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not math.isfinite(value) or not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r} (not a finite whole number)")
+    return int(value)
+
+
+def _positive_int(text: str) -> int:
+    value = _integer(text, "a positive integer")
+    if not 1 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a positive integer below 2^63, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    value = _integer(text, "a seed (an integer in [0, 2^63))")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2^63), got {text!r}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text!r}")
+    return value
+
+
+def available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _workers(text: str) -> int:
+    value = _positive_int(text)
+    cores = available_cores()
+    if value > cores:
+        # each worker is a simulator process of ~105 MB that wants a core of its own
+        raise argparse.ArgumentTypeError(
+            f"{value} workers but this process may use {cores} core(s); give at most {cores}")
     return value
 
 
@@ -52,6 +124,24 @@ def _int_list(text: str) -> list[int]:
         return [_positive_int(t.strip()) for t in text.split(",") if t.strip()]
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"expected comma-separated positive integers, got {text!r}")
+
+
+def check_output(path, flag: str = "--out") -> Path:
+    """Refuse, before any compute, an output the run could not write at the end:
+    a directory, a path under a regular file, or one in a directory we may not write."""
+    from daqd.config import ConfigError
+
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path}: is a directory; give a file name")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{flag} {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: cannot write in {parent} (permission denied)")
+    return path
 
 
 def _add_config_options(p):
@@ -119,15 +209,15 @@ def _add_discover(sub):
     p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
     p.add_argument("--budget-from", metavar="TRANSFER.h5",
                    help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
+    p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
+    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                    help="also store the archive at these evaluation counts, e.g. 5000,50000")
     p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
                                         "M-QD and DA-QD runs also keep their prediction records in OUT")
-    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
+    p.add_argument("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
                    help="seconds between resume checkpoints (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_config_options(p)
@@ -158,9 +248,9 @@ def _add_transfer(sub):
     )
     p.add_argument("--model", required=True, help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)")
     p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1, help="simulator processes for the real evaluations")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
+    p.add_argument("--workers", type=_workers, default=1, help="simulator processes for the real evaluations")
+    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
@@ -190,7 +280,7 @@ def _add_navigate(sub):
     p.add_argument("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
     p.add_argument("--world", choices=["sim", "reality-gap"], default="sim",
                    help="the discovery simulator, or one with perturbed physics standing in for the real robot")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
@@ -296,7 +386,7 @@ def _add_inspect(sub):
 
 # --- bench ------------------------------------------------------------------------
 
-BENCHES = ("sim", "archive", "imagine", "plan")
+BENCHES = ("sim", "archive", "imagine", "plan", "checkpoint")
 
 
 def cmd_bench(args):
@@ -332,6 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"daqd {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error (also: environment variable DAQD_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _SUBCOMMANDS:
         add(sub)
@@ -350,12 +442,33 @@ def main(argv=None):
     from daqd.config import ConfigError
     from daqd.h5 import FormatError
 
+    debug = args.debug or os.environ.get("DAQD_DEBUG", "") not in ("", "0")
     try:
+        for flag in ("out", "model_out"):
+            if getattr(args, flag, None):
+                check_output(args.out if flag == "out" else args.model_out, "--" + flag.replace("_", "-"))
         args.func(args)
-    except (ConfigError, FormatError, FileNotFoundError, ValueError) as e:
-        print(f"daqd {args.command}: error: {e}", file=sys.stderr)
+    except (ConfigError, FormatError, OSError, ValueError, KeyError, RuntimeError, TypeError) as e:
+        if debug:
+            raise
+        print(f"daqd {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     return 0
+
+
+def _one_line(e: BaseException) -> str:
+    """An error as one line: a multi-line message (a worker's traceback) keeps its
+    first and last lines; --debug shows everything."""
+    if isinstance(e, KeyError):
+        text = f"missing {e.args[0]!r}" if e.args else "missing key"
+    elif isinstance(e, OSError) and e.filename is not None:
+        text = f"{e.filename}: {e.strerror or e}"
+    else:
+        text = str(e) or type(e).__name__
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if len(lines) > 1:
+        text = f"{lines[0]} ... {lines[-1]} (--debug shows the rest)"
+    return text
 
 
 if __name__ == "__main__":

@@ -55,6 +55,10 @@ def _check(value, tp, path: str):
         return tuple(_check(v, item, f"{path}[{i}]") for i, v in enumerate(value))
     if tp is Any:
         return value
+    if tp is dict or origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__} {value!r}")
+        return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path}: expected a number, got {value!r}")

@@ -114,6 +114,16 @@ def render(info: dict) -> str:
     for key, value in info.items():
         if key in skip:
             continue
+        if key == "predictions":
+            lines.append("predictions (per training call: records, iterations, median descriptor error in l, "
+                         "median |fitness error|, true-positive rate, Spearman rho(disagreement, error)):")
+            for c in value:
+                lines.append(
+                    f"  call {c['training_call']}: {c['records']} records, iterations {c['iterations'][0]}-"
+                    f"{c['iterations'][1]}, error {_fmt(c.get('descriptor_error_median_l'))} l, "
+                    f"fitness {_fmt(c['fitness_error_median'])}, TP {_fmt(c['true_positive_rate'])}, "
+                    f"rho {_fmt(c['disagreement_error_rho'])}")
+            continue
         if isinstance(value, dict):
             lines.append(f"{key}:")
             for k, v in value.items():

@@ -27,10 +27,27 @@ def _save(fig, out):
     return out
 
 
+def read_table(csv, columns, made_by: str) -> pd.DataFrame:
+    """A CSV of an earlier stage, refused with one line naming the file when it
+    lacks the columns this figure reads."""
+    try:
+        df = pd.read_csv(csv)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+        raise ValueError(f"{csv}: not a CSV table ({e})") from None
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise ValueError(f"{csv}: lacks columns {missing}; expected the output of `{made_by}`")
+    return df
+
+
+NAVIGATION_NEEDS = ("repertoire", "damage", "world", "seed", "success", "actions", "source")
+
+
 def sample_efficiency(csv, out):
     """Fig. 3B/C: repertoire size and QD-score against real evaluations,
     median and interquartile band over seeds."""
-    df = pd.read_csv(csv)
+    df = read_table(csv, ("algorithm", "n_evals", "n_seeds", "size_median", "qd_score_median"),
+                    "daqd aggregate sample-efficiency")
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), layout="constrained")
     for ax, metric, title in zip(axes, ("size", "qd_score"), ("Repertoire size", "QD-score")):
         for algo in [a for a in LABELS if a in set(df.algorithm)]:
@@ -93,7 +110,7 @@ def _scenario_panels(df: pd.DataFrame, panel_size: tuple[float, float]):
 def navigation(csv, out):
     """Fig. 5: actions to reach the goal per repertoire; failed trials are drawn
     as crosses at the action cap and counted in the labels."""
-    fig, reps, panels = _scenario_panels(pd.read_csv(csv), (3.4, 3.2))
+    fig, reps, panels = _scenario_panels(read_table(csv, NAVIGATION_NEEDS, "daqd aggregate navigation"), (3.4, 3.2))
     for ax, damage, world, cell in panels:
         data, labels = [], []
         for k, rep in enumerate(reps):
@@ -137,7 +154,7 @@ def navigation_paths(csv, out):
     from daqd.navigation.maze import load_maze
 
     csv = Path(csv)
-    fig, reps, panels = _scenario_panels(pd.read_csv(csv), (3.8, 3.4))
+    fig, reps, panels = _scenario_panels(read_table(csv, NAVIGATION_NEEDS, "daqd aggregate navigation"), (3.8, 3.4))
     mazes = {}
     for ax, damage, world, cell in panels:
         maze = None

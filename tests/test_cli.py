@@ -126,3 +126,133 @@ def test_random_run_never_imports_torch(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     assert out.split()[-1] == "False"
+
+
+# -- reliability: input refused before any compute, one line per error ---------------------
+
+
+def test_config_file_and_json_merge_key_by_key(tmp_path):
+    import argparse
+
+    from daqd.cli import _stage_config
+
+    f = tmp_path / "stage.yaml"
+    f.write_text("archive: {eps: 0.2, l: 0.03}\ndiscovery: {batch_size: 50}\n")
+    merged = _stage_config(argparse.Namespace(config=str(f), config_json='{"archive": {"k": 3}}'))
+    assert merged == {"archive": {"eps": 0.2, "l": 0.03, "k": 3}, "discovery": {"batch_size": 50}}
+
+
+@pytest.mark.parametrize("flag, value, named", [
+    ("--budget", "1.5e0", "--budget"), ("--budget", "1.23456e2", "--budget"), ("--budget", "1e400", "--budget"),
+    ("--seed", "-1", "--seed"), ("--seed", str(2**63), "--seed"), ("--checkpoint-every", "nan", "--checkpoint-every"),
+    ("--workers", "1000", "--workers"), ("--threads", "0", "--threads"),
+])
+def test_numbers_that_are_not_what_they_say_are_refused(tmp_path, capsys, flag, value, named):
+    out = tmp_path / "run.h5"
+    args = {"--budget": "100", "--seed": "0"}
+    args[flag] = value
+    argv = ["discover", "--algo", "qd", "--out", str(out), "--no-progress"] + [a for kv in args.items() for a in kv]
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    assert named in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_exponent_budgets_that_are_integers_are_accepted():
+    from daqd.cli import _positive_int
+
+    assert _positive_int("5e4") == 50_000 and _positive_int("1000") == 1000
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_compute(tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    base = ["discover", "--algo", "qd", "--budget", "100", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert main(base + ["--out", str(a_file / "run.h5")]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    assert main(base + ["--algo", "daqd", "--out", str(tmp_path / "r.h5"), "--model-out", str(tmp_path)]) == 2
+    assert "--model-out" in capsys.readouterr().err
+    if os.geteuid() != 0:  # root may write anywhere
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        assert main(base + ["--out", str(locked / "run.h5")]) == 2
+        assert "permission denied" in capsys.readouterr().err
+    assert main(["aggregate", "navigation", "--trials", str(a_file), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, named", [
+    (["--config-json", "[1, 2]"], "JSON object"),
+    (["--config-json", '{"archive": 5}'], "archive"),
+    (["--config", "DIR"], "not a file"),
+    (["--config", "BROKEN"], "not valid YAML"),
+])
+def test_bad_stage_configs_get_one_line(tmp_path, capsys, extra, named):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("archive: {eps: [\n")
+    extra = [{"DIR": str(tmp_path), "BROKEN": str(broken)}.get(a, a) for a in extra]
+    code = main(["discover", "--algo", "qd", "--budget", "10", "--out", str(tmp_path / "r.h5"), "--no-progress", *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and named in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_damaged_or_foreign_files_get_one_line(tmp_path, capsys):
+    import h5py
+    import numpy as np
+
+    from daqd import h5
+
+    path = h5.write_file(tmp_path / "run.h5", "daqd.run", {"metrics": {"n_evals": np.arange(3)}},
+                         attrs={"task": "omni", "algo": "qd", "n_evals": 3})
+    assert main(["plot", "repertoire", "--run", str(path), "--out", str(tmp_path / "f.png")]) == 2
+    err = capsys.readouterr().err
+    assert "without archive" in err and str(path) in err and len(err.strip().splitlines()) == 1
+    with h5py.File(path, "r+") as f:
+        f.attrs["format_version"] = "2"
+    assert main(["inspect", str(path)]) == 2
+    assert "not an integer" in capsys.readouterr().err
+    csv = tmp_path / "t.csv"
+    csv.write_text("a,b\n1,2\n")
+    assert main(["plot", "navigation", "--csv", str(csv), "--out", str(tmp_path / "n.png")]) == 2
+    err = capsys.readouterr().err
+    assert "lacks columns" in err and "daqd aggregate navigation" in err
+
+
+def test_multi_line_errors_are_folded():
+    from daqd.cli import _one_line
+
+    text = _one_line(RuntimeError("simulator worker 0 raised:\nTraceback (most recent call last):\n  x\nValueError: bad"))
+    assert "\n" not in text and text.startswith("simulator worker 0 raised:") and "ValueError: bad" in text
+    assert _one_line(KeyError("archive")) == "missing 'archive'"
+
+
+@pytest.mark.slow
+def test_workers_stop_soon_after_their_parent_is_killed(tmp_path):
+    script = (
+        "import os, numpy as np; from daqd.hexapod.evaluator import Evaluator\n"
+        "with Evaluator(workers=1) as ev:\n"
+        "    print(ev._procs[0].pid, flush=True)\n"
+        "    ev.evaluate(np.random.default_rng(0).random((400, 36)))\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    worker = int(proc.stdout.readline())
+    time.sleep(1.0)  # the worker is inside its batch of 400 episodes (~40 s of work)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    def running(pid):
+        try:  # a zombie (exited, not yet reaped by whoever adopted it) counts as stopped
+            return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline:
+        if not running(worker):
+            break
+        time.sleep(0.2)
+    else:
+        os.kill(worker, signal.SIGKILL)
+        raise AssertionError("the worker kept computing after its parent died")

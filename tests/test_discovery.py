@@ -59,7 +59,7 @@ def test_qd_beats_random_on_the_fake_robot():
     assert OMNI.qd_score(qd.archive.fitness) > OMNI.qd_score(rnd.archive.fitness)
 
 
-@pytest.mark.parametrize("algo", ["qd", "daqd", "map-elites"])
+@pytest.mark.parametrize("algo", list(ALGORITHMS))
 def test_resume_from_state_is_exact(algo):
     whole = run_all(make(algo, budget=2100, snapshots=(900,)))
     part = make(algo, budget=2100, snapshots=(900,))

@@ -201,6 +201,31 @@ def test_gp_matches_dense_exact_gp():
     assert gp.n_observations == n
 
 
+def test_gp_matches_scikit_learn():
+    """The same posterior from scikit-learn's GaussianProcessRegressor (fixed kernel,
+    no optimiser, alpha = noise), fitted on the observations minus the prior mean."""
+    pytest.importorskip("sklearn")
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
+
+    rng = np.random.default_rng(4)
+    m, n = 200, 25
+    desc = rng.uniform(size=(m, 2))
+    prior = rng.normal(size=(m, 4))
+    gp = RepertoireGP(desc, prior, signal_var=0.5, length_scale=0.04, noise_var=0.01)
+    idx = rng.integers(0, m, n)
+    y = prior[idx] + rng.normal(scale=0.3, size=(n, 4))
+    for i, yi in zip(idx, y):
+        gp.observe(i, yi)
+    kernel = ConstantKernel(0.5, "fixed") * RBF(0.04, "fixed")
+    ref = GaussianProcessRegressor(kernel, alpha=0.01, optimizer=None, normalize_y=False)
+    ref.fit(desc[idx], y - prior[idx])
+    mean, std = ref.predict(desc, return_std=True)
+    np.testing.assert_allclose(gp.mean, prior + mean, atol=1e-8)
+    # one variance per skill, shared by the four outputs (sklearn repeats it per target)
+    np.testing.assert_allclose(gp.var, std[:, 0] ** 2, atol=1e-8)
+
+
 def test_gp_length_scale_and_prior():
     assert DEFAULT_LENGTH_SCALE == pytest.approx(0.04)  # 0.12 m over our 3 m descriptor range
     p = outcome_to_prior(np.array([[0.1, -0.2, math.pi / 2]]))

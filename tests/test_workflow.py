@@ -214,6 +214,20 @@ def test_commands_carry_the_config(wf):
     assert '"ensemble":' in daqd_cmd and "--model-out" in daqd_cmd
 
 
+def test_a_registry_algorithm_joins_fig3_when_listed(wf):
+    """MAP-Elites is in the registry, not in the default list: listing it is enough."""
+    extra = write_yaml(wf / "me.yaml", {"sample_efficiency": {"algorithms": ["qd", "daqd", "map-elites"]}})
+    out = snakemake(wf, "-n", "-p", "--configfile", SMOKE, extra, "-c2").stdout
+    cmd = next(l for l in out.splitlines() if "--algo map-elites " in l)
+    assert "results/discovery/omni/map-elites/seed0/run.h5" in cmd and '"grid":' in cmd and '"archive":' not in cmd
+    assert "map-elites/seed0/run.h5" in next(l for l in out.splitlines() if "aggregate sample-efficiency " in l)
+    # an algorithm listed without a budget stops with a message naming it
+    bad = write_yaml(wf / "bad.yaml", {"sample_efficiency": {"algorithms": ["qd", "daqd", "map-elites"],
+                                                             "budget": {"map-elites": None}}})
+    proc = snakemake(wf, "-n", "--configfile", SMOKE, bad, check=False)
+    assert proc.returncode != 0 and "map-elites" in proc.stdout
+
+
 def test_slurm_profile_sets_threads_and_resources(wf):
     # (a dry run caps threads at --cores; on the cluster each job gets its set-threads)
     out = snakemake(
@@ -250,6 +264,16 @@ def test_bad_config_stops_with_a_message_naming_it(wf, override, named):
     assert proc.returncode != 0
     assert "Error validating config file" in proc.stdout, proc.stdout
     assert named in proc.stdout, proc.stdout
+
+
+def test_values_the_package_refuses_stop_the_dry_run(wf):
+    """The schema cannot say that physics_step must divide the 10 ms control step; the
+    package's typed configs can, and the workflow asks them before any job."""
+    for override, named in [({"sim": {"physics_step": 0.003}}, "physics_step"),
+                            ({"ensemble": {"hidden": [8, 8, 8]}}, "ensemble.weight_decay")]:
+        bad = write_yaml(wf / "bad.yaml", override)
+        proc = snakemake(wf, "-n", "--configfile", bad, check=False)
+        assert proc.returncode != 0 and named in proc.stdout, proc.stdout
 
 
 def test_cross_field_check(wf):

@@ -34,9 +34,23 @@ _STARTUP_TIMEOUT_S = 120.0
 _JOIN_TIMEOUT_S = 5.0
 
 
+class ParentGone(Exception):
+    """The process that started this worker has died: stop computing for nobody."""
+
+
+def _episodes(sim, batch, parent: int):
+    for x in batch:
+        # a killed parent (kill -9) cannot tell us; when it dies we are re-parented,
+        # so checking between episodes (~0.1 s each) stops us within a second
+        if os.getppid() != parent:
+            raise ParentGone
+        yield sim.episode(x)
+
+
 def _worker_main(conn, config, removed_legs, perturbation):
     # Ctrl-C reaches the whole process group; the parent handles it and stops us
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
     try:
         sim = HexapodSim(config, removed_legs, perturbation)
     except BaseException:
@@ -53,9 +67,11 @@ def _worker_main(conn, config, removed_legs, perturbation):
                 return
             try:
                 step0, cpu0 = sim.step_seconds, time.process_time()
-                states, actions = zip(*(sim.episode(x) for x in msg[1]))
+                states, actions = zip(*_episodes(sim, msg[1], parent))
                 timing = (sim.step_seconds - step0, time.process_time() - cpu0)
                 conn.send(("ok", np.stack(states), np.stack(actions), *timing))
+            except ParentGone:
+                return
             except BaseException:
                 conn.send(("error", traceback.format_exc()))
 

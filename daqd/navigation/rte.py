@@ -68,6 +68,7 @@ class NavigationConfig:
         require(all(0 <= leg < N_LEGS for leg in legs),
                 f"navigation.damage: leg indices must be in 0..{N_LEGS - 1}, got {list(legs)}")
         require(len(set(legs)) == len(legs), f"navigation.damage: repeated leg index in {list(legs)}")
+        require(len(legs) < N_LEGS, f"navigation.damage: removing all {N_LEGS} legs leaves no robot to walk")
         object.__setattr__(self, "damage", tuple(sorted(int(leg) for leg in legs)))
 
     @property

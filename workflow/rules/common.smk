@@ -60,7 +60,28 @@ def _check_config():
         )
 
 
-_check_config()
+def _check_with_package():
+    """Every config section a job will receive, built by the package's own typed
+    configs now, so that a value the schema lets through but the package refuses
+    (e.g. sim.physics_step 0.003, not a divisor of the 10 ms control step) stops the
+    workflow before any job starts."""
+    from daqd.config import ConfigError, from_dict
+    from daqd.navigation.rte import NavigationConfig, parse_damage
+    from daqd.tasks import get_task
+    from daqd.transfer import TransferStage
+    from daqd.algorithms import typed_sections
+
+    try:
+        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"}):
+            typed_sections(algo, get_task("omni"), discovery_config("omni", algo))
+        typed_sections("qd", get_task("forward"), discovery_config("forward", "qd"))
+        from_dict(TransferStage, transfer_config())
+        for damage in NAV_DAMAGES:
+            from_dict(NavigationConfig, {**navigation_config(), "damage": list(parse_damage(damage))})
+    except ConfigError as e:
+        raise WorkflowError(f"config: {e}") from None
+
+
 
 
 def _one_of(names):
@@ -251,3 +272,7 @@ def model_based_runs():
 
 def navigation_trials():
     return expand(PATH.trial, repertoire=NAV_REPERTOIRES, damage=NAV_DAMAGES, world=NAV_WORLDS, seed=SEEDS)
+
+
+_check_config()
+_check_with_package()

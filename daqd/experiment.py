@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import pickle
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 
 from daqd import h5
 from daqd.algorithms import ALGORITHMS, get_algorithm, typed_sections
+from daqd.checkpoint import Checkpoint, remove_stale_temporaries
 from daqd.config import canonical_json
 from daqd.qd.discovery import METRIC_COLUMNS, Discovery, archive_arrays
 from daqd.qd.emitters import SOURCES
@@ -67,6 +67,8 @@ def resolved_config(task: str, algo: str, budget: int, seed: int, snapshots, typ
 
 
 def checkpoint_path(out: Path) -> Path:
+    """The main checkpoint file of run file ``out`` (its episode store: ``daqd.checkpoint.store_path``)."""
+    out = Path(out)
     return out.with_name(out.stem + ".ckpt.h5")
 
 
@@ -83,23 +85,27 @@ def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, 
     )
 
 
-def _save_checkpoint(path: Path, run: Discovery, key: str):
-    blob = pickle.dumps(run.state(), protocol=pickle.HIGHEST_PROTOCOL)
-    h5.write_file(path, "daqd.checkpoint", {"state": np.frombuffer(blob, np.uint8)}, attrs={"key": key})
+def _save_checkpoint(ckpt, run: Discovery, model_snapshots: dict) -> None:
+    ckpt.save(run, model_snapshots)
+    info = ckpt.last_save
+    log.debug("checkpoint at %d evaluations: %.2f s, %d new episodes, %d + %d bytes", run.n_evals,
+              info["seconds"], info["episodes"], info["main_bytes"], info["store_bytes"])
 
 
-def _load_checkpoint(path: Path, key: str) -> dict | None:
-    if not path.exists():
-        return None
-    try:
-        content = h5.read_file(path, "daqd.checkpoint")
-    except (h5.FormatError, OSError) as e:
-        log.warning("ignoring unreadable checkpoint %s: %s", path, e)
-        return None
-    if content.attrs.get("key") != key:
-        log.warning("checkpoint %s belongs to other arguments; starting afresh", path)
-        return None
-    return pickle.loads(content.data["state"].tobytes())
+def _load_checkpoint(ckpt, run: Discovery) -> dict:
+    """Resume ``run`` from ``ckpt`` if it holds a checkpoint of these arguments and
+    this code (else remove what is there); returns the model snapshots taken so far.
+    Then the run's replay buffer journals its episodes for the next checkpoints."""
+    loaded = ckpt.load()
+    model_snapshots = {}
+    if loaded is None:
+        ckpt.discard()
+    else:
+        state, model_snapshots = loaded
+        run.load_state(state)
+        log.info("resumed from %s at %d evaluations", ckpt.path, run.n_evals)
+    ckpt.attach(run)
+    return model_snapshots
 
 
 def discover(
@@ -127,17 +133,16 @@ def discover(
     typed = stage.typed(task, algo)
     config = resolved_config(task, algo, budget, seed, snapshots, typed)
     key = canonical_json(config)
-    ckpt = checkpoint_path(out)
+    ckpt = Checkpoint(checkpoint_path(out), config, key)
+    # temporaries of a run killed while writing a file (not of a run still going)
+    remove_stale_temporaries([out, ckpt.path, ckpt.store_path, model_out])
 
     with Evaluator(workers=workers, config=typed["sim"]) as evaluator:
         run = build_run(algo, task, typed, evaluate=evaluator.evaluate, start_state=evaluator.start_state,
                         seed=seed, budget=budget, snapshot_at=config["snapshots"])
         surrogate = run.surrogate
-        state = _load_checkpoint(ckpt, key)
-        if state is not None:
-            run.load_state(state)
-            log.info("resumed %s from %s at %d evaluations", out, ckpt, run.n_evals)
-        model_snapshots = {}
+        # the model as it stood at each snapshot count (for --model-out), kept in the checkpoint
+        model_snapshots = _load_checkpoint(ckpt, run)
         bar = _progress(progress, budget, run.n_evals, algo)
         last_ckpt = last_log = time.monotonic()
         while not run.finished:
@@ -152,15 +157,14 @@ def discover(
                 log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
                 last_log = time.monotonic()
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
-                _save_checkpoint(ckpt, run, key)
+                _save_checkpoint(ckpt, run, model_snapshots)
                 last_ckpt = time.monotonic()
         bar.close()
 
     write_run(out, run, config)
     if model_out is not None:
         write_model(model_out, surrogate, config, seed, model_snapshots)
-    if ckpt.exists():
-        ckpt.unlink()
+    ckpt.discard()
     return out
 
 

@@ -11,6 +11,12 @@ fixed order. A re-run that changes nothing therefore writes identical bytes.
 Writes go to a temporary name beside the target and are moved into place with
 ``os.replace``, so an interrupted write never leaves a half file under the real
 name and never destroys the previous one.
+
+One exception: the episode store of an incremental checkpoint (:class:`RowFile`,
+used by ``daqd.checkpoint``) is created once, with preallocated contiguous datasets
+(still without timestamps), then written row by row in place, outside the HDF5
+library. It is never trusted alone: the checkpoint's atomically replaced main file
+says how many of its rows are committed, and their digests.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ FORMAT_VERSIONS = {
     "daqd.dynamics_model": 2,
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
-    "daqd.checkpoint": 2,
+    # 3: incremental: a main file (the state without the replay ring) + an episode store (RowFile)
+    "daqd.checkpoint": 3,
 }
 
 
@@ -62,11 +69,11 @@ def _encode_attr(value):
     return value
 
 
-def _write_tree(group: h5py.Group, tree: dict):
+def _write_tree(group: h5py.Group, tree: dict, compress: bool = True):
     for key in sorted(tree):
         value = tree[key]
         if isinstance(value, dict):
-            _write_tree(_create_group(group, key), value)
+            _write_tree(_create_group(group, key), value, compress)
         else:
             arr = np.asarray(value)
             if arr.dtype.kind == "U":
@@ -74,7 +81,7 @@ def _write_tree(group: h5py.Group, tree: dict):
             kwargs = {}
             # Compress large float arrays; gzip output is deterministic for a
             # given library version and level.
-            if arr.size >= 4096 and arr.dtype.kind in "fiu":
+            if compress and arr.size >= 4096 and arr.dtype.kind in "fiu":
                 kwargs = dict(compression="gzip", compression_opts=4, shuffle=True, chunks=True)
             group.create_dataset(key, data=arr, track_times=False, **kwargs)
 
@@ -87,11 +94,13 @@ def write_file(
     attrs: dict | None = None,
     config: dict | None = None,
     seed: int | None = None,
+    compress: bool = True,
 ) -> Path:
     """Write an HDF5 file atomically.
 
     ``arrays`` is a nested dict: dicts become groups, everything else a dataset.
     ``attrs`` become root attributes (dicts and lists as JSON strings).
+    ``compress=False`` skips gzip (a checkpoint trades bytes for seconds).
     """
     if fmt not in FORMAT_VERSIONS:
         raise ValueError(f"unknown daqd format {fmt!r}")
@@ -109,12 +118,122 @@ def write_file(
             }
             for key, value in {**root, **(attrs or {})}.items():
                 f.attrs[key] = _encode_attr(value)
-            _write_tree(f, arrays)
+            _write_tree(f, arrays, compress)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+class RowFile:
+    """An HDF5 file of fixed-capacity row datasets written in place, row by row.
+
+    ``RowFile.create`` makes it once: each dataset ``(capacity, *row_shape)``,
+    contiguous, its space allocated at creation and never filled (a sparse file:
+    only written rows take disk space), no timestamps, root attributes as
+    :func:`write_file`'s. After that the HDF5 library never writes to it again:
+    rows are written with positioned writes (``os.pwrite``) at the datasets'
+    offsets, so an interrupted write can only leave undefined the bytes of the rows
+    it was writing, never the file's structure nor other rows. Nothing says which
+    rows are valid: the caller records that elsewhere, atomically (``daqd.checkpoint``).
+    The file stays an ordinary HDF5 file (h5py, h5dump read it).
+    """
+
+    def __init__(self, path, fmt: str, writable: bool = False):
+        self.path = Path(path)
+        with open_check(self.path, fmt) as f:
+            self.attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+            self.layout = {}
+            f.visititems(lambda name, item: self._describe(name, item))
+        self._fd = os.open(self.path, os.O_RDWR if writable else os.O_RDONLY)
+
+    def _describe(self, name, item):
+        if isinstance(item, h5py.Dataset):
+            offset = item.id.get_offset()
+            if item.chunks is not None or offset is None or item.shape == ():
+                raise FormatError(f"{self.path}:/{name} is not a contiguous, allocated row dataset")
+            self.layout[name] = (int(offset), item.shape, item.dtype)
+
+    @classmethod
+    def create(cls, path, fmt: str, datasets: dict, capacity: int, *, attrs: dict | None = None,
+               config: dict | None = None, seed: int | None = None) -> "RowFile":
+        """A new file (replacing ``path``) with ``datasets`` = {name: (row_shape, dtype)},
+        ``capacity`` rows each, open for writing."""
+        if fmt not in FORMAT_VERSIONS:
+            raise ValueError(f"unknown daqd format {fmt!r}")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with h5py.File(path, "w", libver=("earliest", "v110"), track_order=False) as f:
+            root = {
+                "format": fmt,
+                "format_version": FORMAT_VERSIONS[fmt],
+                "daqd_version": __version__,
+                "config_json": json.dumps(config or {}, sort_keys=True),
+                "seed": -1 if seed is None else int(seed),
+            }
+            for key, value in {**root, **(attrs or {})}.items():
+                f.attrs[key] = _encode_attr(value)
+            for name in sorted(datasets):
+                row_shape, dtype = datasets[name]
+                dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+                dcpl.set_layout(h5py.h5d.CONTIGUOUS)
+                dcpl.set_alloc_time(h5py.h5d.ALLOC_TIME_EARLY)
+                dcpl.set_fill_time(h5py.h5d.FILL_TIME_NEVER)
+                dcpl.set_obj_track_times(False)
+                parent = f
+                for part in name.split("/")[:-1]:
+                    parent = parent[part] if part in parent else _create_group(parent, part)
+                space = h5py.h5s.create_simple((int(capacity), *row_shape))
+                h5py.h5d.create(parent.id, name.split("/")[-1].encode(), h5py.h5t.py_create(np.dtype(dtype)),
+                                space, dcpl=dcpl)
+        return cls(path, fmt, writable=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def capacity(self, name: str) -> int:
+        return self.layout[name][1][0]
+
+    def _span(self, name: str, start: int, stop: int):
+        if name not in self.layout:
+            raise FormatError(f"{self.path}: no row dataset /{name}")
+        offset, shape, dtype = self.layout[name]
+        if not 0 <= start <= stop <= shape[0]:
+            raise ValueError(f"{self.path}:/{name} holds {shape[0]} rows, not rows {start}:{stop}")
+        row_bytes = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        return offset + start * row_bytes, (stop - start) * row_bytes, shape, dtype
+
+    def write_rows(self, name: str, start: int, rows) -> None:
+        """Write ``rows`` (of the dataset's row shape and dtype) at rows ``start``..."""
+        rows = np.asarray(rows)
+        offset, size, shape, dtype = self._span(name, start, start + len(rows))
+        if rows.shape[1:] != shape[1:] or rows.dtype != dtype:
+            raise ValueError(f"{self.path}:/{name} holds {dtype} rows {shape[1:]}, "
+                             f"not {rows.dtype} rows {rows.shape[1:]}")
+        view = memoryview(np.ascontiguousarray(rows)).cast("B")
+        done = 0
+        while done < size:
+            done += os.pwrite(self._fd, view[done:], offset + done)
+
+    def read_rows(self, name: str, start: int, stop: int) -> np.ndarray:
+        offset, size, shape, dtype = self._span(name, start, stop)
+        out = bytearray(size)
+        view, done = memoryview(out), 0
+        while done < size:
+            got = os.preadv(self._fd, [view[done:]], offset + done)
+            if got == 0:
+                raise FormatError(f"{self.path}: truncated within /{name}")
+            done += got
+        return np.frombuffer(out, dtype).reshape(stop - start, *shape[1:])
 
 
 def _read_tree(group: h5py.Group) -> dict:
@@ -169,6 +288,12 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
     if expected is not None and fmt not in expected:
         f.close()
         raise FormatError(f"{path}: is a {fmt!r} file, expected {' or '.join(map(repr, expected))}")
+    if not isinstance(version, int) or isinstance(version, bool):
+        f.close()
+        raise FormatError(
+            f"{path}: {fmt} format_version attribute is {type(version).__name__} {version!r}, "
+            f"not an integer (this daqd reads version {FORMAT_VERSIONS[fmt]})"
+        )
     if version != FORMAT_VERSIONS[fmt]:
         f.close()
         raise FormatError(
@@ -237,6 +362,12 @@ def read_run(path, snapshot: int | None = None) -> RunData:
     snapshot = snapshot if snapshot is not None else spec_snapshot
     content = read_file(path, "daqd.run")
     data, attrs = content.data, content.attrs
+    missing = [g for g in ("archive", "metrics") if g not in data] + [a for a in ("task", "algo", "n_evals") if a not in attrs]
+    if missing:
+        raise FormatError(f"{path}: daqd.run file without {', '.join(missing)} (truncated or not written by daqd?)")
+    lacking = [k for k in ("genotypes", "descriptors", "fitness", "outcome", "disagreement") if k not in data["archive"]]
+    if lacking:
+        raise FormatError(f"{path}: /archive lacks {lacking}")
     snapshots = tuple(sorted(int(k.split("_")[1]) for k in data.get("snapshots", {})))
     if snapshot is None:
         archive, n_evals = data["archive"], int(attrs["n_evals"])

@@ -420,3 +420,12 @@ def test_trial_in_pybullet_intact_and_damaged():
         assert res.poses.shape == (res.n_actions + 1, 3)
         assert np.allclose(res.poses[0, :2], load_maze("open").start[:2], atol=0.05)
         assert np.all(np.isfinite(res.outcomes))
+
+
+def test_removing_every_leg_is_refused_by_name():
+    from daqd.config import ConfigError, from_dict
+    from daqd.navigation.rte import NavigationConfig
+
+    with pytest.raises(ConfigError, match="all 6 legs"):
+        from_dict(NavigationConfig, {"damage": [0, 1, 2, 3, 4, 5]})
+    assert from_dict(NavigationConfig, {"damage": [0, 1, 2, 3, 4]}).damage == (0, 1, 2, 3, 4)

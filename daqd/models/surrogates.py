@@ -145,7 +145,9 @@ class DynamicsSurrogate:
         return descriptors, fitness, disagreement(trajectory)
 
     def observe(self, genotypes, trajectory: Trajectory, descriptors=None, fitness=None) -> None:
-        self.buffer.add(*trajectory.transitions())
+        # whole episodes (the same transitions as trajectory.transitions()), so an
+        # incremental checkpoint can store each one once (daqd.checkpoint)
+        self.buffer.add_episodes(genotypes, trajectory.states, trajectory.actions)
         self.evals_since_train += len(genotypes)
 
     def maybe_train(self, iteration: int, archive=None) -> dict | None:
@@ -175,6 +177,8 @@ class DynamicsSurrogate:
             "kind": np.str_("dynamics"),
             "model": self.model.state(),
             "optimizer": optimizer_state(self.optimizer),
+            # the whole ring; only its counters while a checkpoint takes it by
+            # reference (daqd.checkpoint stores the episodes, once each)
             "replay": self.buffer.state(),
             "rng": rng_state(self.rng),
             "evals_since_train": np.int64(self.evals_since_train),

@@ -146,7 +146,7 @@ def sources(*parts):
 CORE = ("__init__.py", "config.py", "h5.py", "rng.py")
 SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
 # the loop and the registry; models/config.py holds the model sections the registry knows
-LOOP = ("qd", "experiment.py", "algorithms.py", "models/__init__.py", "models/config.py")
+LOOP = ("qd", "experiment.py", "checkpoint.py", "algorithms.py", "models/__init__.py", "models/config.py")
 STAGE_SOURCES = {
     # an algorithm's job adds the parts its registry entry lists (M-QD, DA-QD: models/)
     "discover": CORE + SIMULATION + LOOP,

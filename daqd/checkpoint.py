@@ -1,0 +1,465 @@
+"""Checkpoints of a discovery run: incremental, and keyed on the arguments and the code.
+
+A checkpoint of run file ``OUT`` is two files beside it, both format ``daqd.checkpoint``:
+
+``OUT.stem + ".ckpt.h5"`` (the *main file*)
+    the run's state without the replay ring: archive, counters, random streams,
+    metrics, snapshots, predictions, model and optimiser weights, surrogate
+    counters (pickled with the replay buffer taken *by reference*: its counters
+    only), and the model snapshots taken so far (for ``--model-out``). Rewritten in
+    full at every checkpoint, atomically (``h5.write_file``: a temporary, then
+    ``os.replace``), without gzip: at paper scale ~20 MB, mostly the ensemble and
+    its Adam moments. Its root attributes key the checkpoint (resolved config, daqd
+    version, hash of the package's sources) and say which rows of the store are
+    committed, with the SHA-256 of each batch's row checksums.
+``OUT.stem + ".ckpt.episodes.h5"`` (the *store*, an ``h5.RowFile``)
+    every real episode once, in evaluation order: ``/episodes/genotypes`` (N, 36)
+    float64, ``/episodes/states`` (N, T+1, 48) float32 (as the ring holds them),
+    ``/episodes/action_row`` (N,) int64: -1 where the actions are the controller's
+    joint targets of the genotype (``controller.targets_batch``, bit for bit in
+    float32: checked when written), else a row of ``/episodes/actions`` (M, T, 18);
+    ``/episodes/crc32`` (N,) uint32, of each row's genotype, states and actions.
+    Created at the first checkpoint with room for ``budget`` episodes, allocated but
+    never filled (a sparse file: ~58 KB on disk per episode written), then written
+    in place by positioned writes, outside the HDF5 library.
+
+Writing a checkpoint: (1) write the episodes the replay journal holds since the
+last checkpoint into the store's next rows; (2) replace the main file. The
+``os.replace`` of (2) commits: a crash before it leaves the previous main file,
+which names only rows written before; the rows beyond are ignored on load and
+overwritten by the next checkpoint, and the store's HDF5 structure is never
+written after its creation, so no crash can damage it. A checkpoint costs the new
+episodes plus the main file, whatever the run's length.
+
+Loading reads the main file, checks its keys, reads the newest committed episodes
+that refill the ring (``ceil(size / T)`` rows), checks their checksums (genotype,
+states and the actions as the ring held them, derived ones included: a machine
+that cannot reproduce them refuses instead of diverging; the checksums in turn
+against the main file's digests), and rebuilds the ring
+(``ReplayBuffer.from_state``): the same transitions in the same order, so the
+resumed run draws the same samples. Whatever cannot be loaded is ignored with a
+warning, and the run starts afresh.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import json
+import logging
+import math
+import os
+import pickle
+import re
+import secrets
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from daqd import __version__, h5
+
+log = logging.getLogger(__name__)
+
+FORMAT = "daqd.checkpoint"
+STORE_SUFFIX = ".ckpt.episodes.h5"
+#: package data hashed with the sources (as [tool.setuptools.package-data] in pyproject.toml)
+PACKAGE_DATA = ("navigation/maps/*.txt",)
+#: episodes read or derived at a time when loading
+_READ_ROWS = 256
+
+
+# -- keys ----------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def source_hash() -> str:
+    """SHA-256 over the package's sources (``daqd/**/*.py``) and package data,
+    sorted by path: each file's relative path and contents."""
+    root = Path(__file__).resolve().parent
+    files = set(root.rglob("*.py")) | {p for pattern in PACKAGE_DATA for p in root.glob(pattern)}
+    digest = hashlib.sha256()
+    for rel, path in sorted((p.relative_to(root).as_posix(), p) for p in files
+                            if p.is_file() and "__pycache__" not in p.parts):
+        data = path.read_bytes()
+        for part in (rel.encode(), data):
+            digest.update(len(part).to_bytes(8, "little"))
+            digest.update(part)
+    return digest.hexdigest()
+
+
+def _differences(a, b, prefix: str = "") -> list[str]:
+    """Dotted paths where two JSON-like values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b), key=str):
+            out += _differences(a.get(k, ...), b.get(k, ...), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".") or "(everything)"]
+
+
+def store_path(path) -> Path:
+    """The episode store of main checkpoint file ``path`` (``run.ckpt.h5`` -> ``run.ckpt.episodes.h5``)."""
+    path = Path(path)
+    stem = path.name[: -len(".ckpt.h5")] if path.name.endswith(".ckpt.h5") else path.stem
+    return path.with_name(stem + STORE_SUFFIX)
+
+
+# -- stale temporaries ------------------------------------------------------------
+
+_TMP = re.compile(r"^\.?(?P<name>.+)\.(?P<pid>\d+)\.tmp$")
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def remove_stale_temporaries(targets) -> list[Path]:
+    """Remove ``.NAME.PID.tmp`` and ``NAME.PID.tmp`` beside each target ``NAME``
+    (left by a process killed while writing) whose PID is not a running process."""
+    removed = []
+    for target in {Path(t) for t in targets if t is not None}:
+        if not target.parent.is_dir():
+            continue
+        for candidate in sorted(target.parent.iterdir()):
+            m = _TMP.match(candidate.name)
+            if m is None or m["name"] != target.name:
+                continue
+            pid = int(m["pid"])
+            if pid == os.getpid() or _running(pid):
+                continue
+            with contextlib.suppress(FileNotFoundError):
+                candidate.unlink()
+                removed.append(candidate)
+                log.info("removed %s: a temporary left by process %d, which is no longer running", candidate, pid)
+    return removed
+
+
+# -- episodes ---------------------------------------------------------------------
+
+
+def derived_actions(genotypes: np.ndarray, steps: int) -> np.ndarray | None:
+    """The actions a real episode of each genotype commands, as the replay ring
+    holds them (float32 joint targets, ``steps`` control steps), or None when the
+    genotypes are no controller parameters."""
+    from daqd.hexapod.controller import targets_batch
+
+    try:
+        full = targets_batch(np.asarray(genotypes, np.float64))
+    except ValueError:
+        return None
+    if full.shape[1] < steps:
+        return None
+    return full[:, :steps].astype(np.float32)
+
+
+def _bitwise_equal_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    n = len(x)
+    return (np.ascontiguousarray(x).view(np.uint8).reshape(n, -1)
+            == np.ascontiguousarray(y).view(np.uint8).reshape(n, -1)).all(axis=1)
+
+
+def row_crc32(genotypes, states, actions) -> np.ndarray:
+    """CRC-32 of each episode row: its genotype, states and actions (as the ring
+    holds them) in turn. (SHA-256 runs at ~0.1 GB/s on a busy core, CRC-32 at ~1.)"""
+    g, s, a = (np.ascontiguousarray(x) for x in (genotypes, states, actions))
+    return np.array([zlib.crc32(a[i], zlib.crc32(s[i], zlib.crc32(g[i]))) for i in range(len(g))], np.uint32)
+
+
+def _batch_digest(crc: np.ndarray) -> bytes:
+    return hashlib.sha256(np.ascontiguousarray(crc, "<u4")).digest()
+
+
+def replay_buffer(run):
+    """The run's replay buffer, if its surrogate learns from one."""
+    from daqd.models.replay import ReplayBuffer
+
+    buffer = getattr(run.surrogate, "buffer", None)
+    return buffer if isinstance(buffer, ReplayBuffer) else None
+
+
+def _replay_header(state: dict) -> dict | None:
+    surrogate = state.get("surrogate")
+    replay = surrogate.get("replay") if isinstance(surrogate, dict) else None
+    return replay if isinstance(replay, dict) and "states" not in replay else None
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be loaded (a missing store, a digest that differs, ...)."""
+
+
+# -- the checkpoint -----------------------------------------------------------------
+
+
+class Checkpoint:
+    """The checkpoint at ``path`` of a run of resolved configuration ``config``
+    (key: ``key``, default its canonical JSON), written by this code."""
+
+    def __init__(self, path, config: dict, key: str | None = None):
+        from daqd.config import canonical_json
+
+        self.path = Path(path)
+        self.store_path = store_path(self.path)
+        self.config = config
+        self.key = canonical_json(config) if key is None else key
+        self.code = {"daqd_version": __version__, "source_hash": source_hash()}
+        #: seconds and bytes of the last save (logs, benchmark)
+        self.last_save: dict = {}
+        self._forget()
+
+    def _forget(self) -> None:
+        self.rows = 0  # committed rows of /episodes/*
+        self.action_rows = 0  # committed rows of /episodes/actions
+        self.steps = None  # T of the stored episodes
+        self.batches: list[tuple[int, int, bytes]] = []  # (start, stop, sha256 of the rows' crc32) per batch
+        self.store_id = None  # None: create the store at the next write
+
+    # -- writing --------------------------------------------------------------------
+
+    def attach(self, run) -> None:
+        """Keep, from now on, the episodes the run's replay buffer receives until a
+        checkpoint stores them (after a load: the buffer was rebuilt)."""
+        buffer = replay_buffer(run)
+        if buffer is not None:
+            buffer.keep_journal()
+
+    def save(self, run, model_snapshots: dict | None = None) -> None:
+        """Write a checkpoint of ``run`` and of the model snapshots taken so far."""
+        t0 = time.perf_counter()
+        buffer = replay_buffer(run)
+        if buffer is not None and not buffer.journaling:
+            raise ValueError("attach(run) before the run observes anything: its replay buffer keeps no journal")
+        journal = buffer.journal() if buffer is not None else []
+        rows, action_rows, steps, store_id = self.rows, self.action_rows, self.steps, self.store_id
+        batches = list(self.batches)
+        if journal:
+            if store_id is None:
+                store_id, rows, action_rows, batches = secrets.token_hex(8), 0, 0, []
+                steps = journal[0]["actions"].shape[1]
+                store = self._create_store(run, journal[0], store_id)
+            else:
+                store = h5.RowFile(self.store_path, FORMAT, writable=True)
+            with store:
+                if store.attrs.get("store_id") != store_id:
+                    raise CheckpointError(f"{self.store_path} is not the episode store of {self.path}")
+                start, crcs = rows, []
+                for batch in journal:
+                    rows, action_rows = self._append(store, batch, rows, action_rows, steps, crcs)
+            batches.append((start, rows, _batch_digest(np.concatenate(crcs))))
+        with buffer.by_reference() if buffer is not None else contextlib.nullcontext():
+            blob = pickle.dumps({"run": run.state(), "model_snapshots": dict(model_snapshots or {})},
+                                protocol=pickle.HIGHEST_PROTOCOL)
+        b = np.asarray([x[:2] for x in batches], np.int64).reshape(-1, 2)
+        arrays = {
+            "state": np.frombuffer(blob, np.uint8),
+            "episodes": {
+                "batch_start": b[:, 0].copy(),
+                "batch_stop": b[:, 1].copy(),
+                "batch_sha256": np.frombuffer(b"".join(x[2] for x in batches), np.uint8).reshape(-1, 32),
+            },
+        }
+        attrs = {
+            "key": self.key,
+            "source_hash": self.code["source_hash"],
+            "n_evals": int(run.n_evals),
+            "store_id": store_id or "",
+            "episode_rows": rows,
+            "action_rows": action_rows,
+            "episode_steps": -1 if steps is None else steps,
+            "model_snapshots": sorted(int(n) for n in (model_snapshots or {})),
+        }
+        h5.write_file(self.path, FORMAT, arrays, attrs=attrs, config=self.config, seed=run.seed, compress=False)
+        # committed
+        self.rows, self.action_rows, self.steps, self.store_id, self.batches = rows, action_rows, steps, store_id, batches
+        if buffer is not None:
+            buffer.clear_journal(len(journal))
+        self.last_save = {
+            "seconds": time.perf_counter() - t0,
+            "episodes": sum(len(x["genotypes"]) for x in journal),
+            "main_bytes": self.path.stat().st_size,
+            "store_bytes": disk_bytes(self.store_path),
+        }
+
+    def _create_store(self, run, batch: dict, store_id: str) -> h5.RowFile:
+        g, s, a = batch["genotypes"], batch["states"], batch["actions"]
+        datasets = {
+            "episodes/genotypes": (g.shape[1:], np.float64),
+            "episodes/states": (s.shape[1:], np.float32),
+            "episodes/action_row": ((), np.int64),
+            "episodes/actions": (a.shape[1:], np.float32),
+            "episodes/crc32": ((), np.uint32),
+        }
+        # every real evaluation is one episode: the budget bounds the rows
+        attrs = {"part": "episodes", "store_id": store_id, "key": self.key, **self.code}
+        return h5.RowFile.create(self.store_path, FORMAT, datasets, int(run.budget), attrs=attrs,
+                                 config=self.config, seed=run.seed)
+
+    @staticmethod
+    def _append(store: h5.RowFile, batch: dict, rows: int, action_rows: int, steps: int, crcs: list):
+        g, s, a = batch["genotypes"], batch["states"], batch["actions"]
+        n, t = a.shape[:2]
+        if t != steps:
+            raise ValueError(f"episodes of {t} steps cannot join a store of {steps}-step episodes")
+        if rows + n > store.capacity("episodes/states"):
+            raise ValueError(f"{store.path} holds {store.capacity('episodes/states')} episodes (the budget), "
+                             f"not {rows + n}")
+        derived = derived_actions(g, t)
+        if derived is None or derived.shape != a.shape:
+            same = np.zeros(n, bool)
+        else:
+            same = _bitwise_equal_rows(derived, a)
+        stored = np.flatnonzero(~same)
+        action_row = np.full(n, -1, np.int64)
+        action_row[stored] = action_rows + np.arange(len(stored))
+        crcs.append(row_crc32(g, s, a))
+        store.write_rows("episodes/genotypes", rows, g)
+        store.write_rows("episodes/states", rows, s)
+        store.write_rows("episodes/action_row", rows, action_row)
+        store.write_rows("episodes/crc32", rows, crcs[-1])
+        if len(stored):
+            store.write_rows("episodes/actions", action_rows, a[stored])
+        return rows + n, action_rows + len(stored)
+
+    def discard(self) -> None:
+        """Remove both files (a run that starts afresh, or that has finished)."""
+        for path in (self.path, self.store_path):
+            path.unlink(missing_ok=True)
+        self._forget()
+
+    # -- loading --------------------------------------------------------------------
+
+    def load(self) -> tuple[dict, dict] | None:
+        """``(run state, model snapshots)`` of the checkpoint, or None (logged) when
+        there is none, or it is unreadable, or it belongs to other arguments or code."""
+        if not self.path.exists():
+            return None
+        try:
+            content = h5.read_file(self.path, FORMAT)
+        except (h5.FormatError, OSError) as e:
+            log.warning("ignoring unreadable checkpoint %s: %s", self.path, e)
+            return None
+        why = self._mismatch(content)
+        if why:
+            log.warning("checkpoint %s %s; starting afresh", self.path, why)
+            return None
+        try:
+            return self._load(content)
+        except Exception as e:  # noqa: BLE001 - any failure: start afresh, say why
+            log.warning("ignoring unreadable checkpoint %s: %s: %s", self.path, type(e).__name__, e)
+            self._forget()
+            return None
+
+    def _mismatch(self, content) -> str | None:
+        attrs = content.attrs
+        reasons = []
+        if attrs.get("key") != self.key:
+            try:
+                diff = _differences(json.loads(attrs.get("key") or "{}"), json.loads(self.key))
+            except (TypeError, ValueError):
+                diff = []
+            more = ", ..." if len(diff) > 8 else ""
+            reasons.append("belongs to other arguments/config"
+                           + (f" (differs in {', '.join(diff[:8])}{more})" if diff else ""))
+        theirs = (attrs.get("daqd_version"), attrs.get("source_hash"))
+        if theirs != (self.code["daqd_version"], self.code["source_hash"]):
+            reasons.append(
+                f"was written by other code (daqd {theirs[0]}, sources {str(theirs[1])[:12]}; "
+                f"this is daqd {self.code['daqd_version']}, sources {self.code['source_hash'][:12]})")
+        return " and ".join(reasons) or None
+
+    def _load(self, content) -> tuple[dict, dict]:
+        attrs, data = content.attrs, content.data
+        saved = pickle.loads(data["state"].tobytes())
+        state, model_snapshots = saved["run"], saved["model_snapshots"]
+        rows, action_rows = int(attrs["episode_rows"]), int(attrs["action_rows"])
+        steps = None if int(attrs["episode_steps"]) < 0 else int(attrs["episode_steps"])
+        meta = data["episodes"]
+        batches = [(int(a), int(b), bytes(d)) for a, b, d in
+                   zip(meta["batch_start"], meta["batch_stop"], np.asarray(meta["batch_sha256"], np.uint8))]
+        header = _replay_header(state)
+        if header is not None and int(header["size"]):
+            with h5.RowFile(self.store_path, FORMAT) as store:
+                if store.attrs.get("store_id") != attrs["store_id"]:
+                    raise CheckpointError(f"{self.store_path} is not the episode store of {self.path}")
+                header["episodes"] = _read_episodes(store, rows, int(header["size"]), steps, batches)
+        self.rows, self.action_rows, self.steps, self.batches = rows, action_rows, steps, batches
+        self.store_id = attrs["store_id"] or None
+        return state, model_snapshots
+
+
+def disk_bytes(path) -> int:
+    """Bytes ``path`` occupies on disk (a sparse file: less than its size); 0 if absent."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return 0
+    return st.st_blocks * 512 if hasattr(st, "st_blocks") else st.st_size
+
+
+def _read_episodes(store: h5.RowFile, rows: int, need: int, steps, batches) -> dict:
+    """States and actions of the newest committed episodes holding ``need``
+    transitions: each row's CRC-32 checked against the store's, whose every batch
+    touched is checked against the digest in the main file."""
+    if steps is None:
+        raise CheckpointError("the replay ring is not empty but no episodes were stored")
+    k = math.ceil(need / steps)
+    first = rows - k
+    if first < 0:
+        raise CheckpointError(f"the ring holds {need} transitions, the store only {rows} committed episodes")
+    touched = [b for b in batches if b[1] > first]
+    if not touched or touched[0][0] > first or touched[-1][1] != rows:
+        raise CheckpointError("the committed episode batches do not cover the replay ring")
+    base = touched[0][0]
+    crc = store.read_rows("episodes/crc32", base, rows)
+    for start, stop, expected in touched:
+        if _batch_digest(crc[start - base : stop - base]) != expected:
+            raise CheckpointError(f"the checksums of episodes {start}:{stop} of {store.path} differ from "
+                                  "their digest (a damaged store)")
+    crc = crc[first - base :]
+    states = actions = None
+    for lo in range(first, rows, _READ_ROWS):
+        hi = min(rows, lo + _READ_ROWS)
+        g = store.read_rows("episodes/genotypes", lo, hi)
+        s = store.read_rows("episodes/states", lo, hi)
+        a = _actions(store, g, store.read_rows("episodes/action_row", lo, hi), steps)
+        bad = np.flatnonzero(row_crc32(g, s, a) != crc[lo - first : hi - first])
+        if len(bad):
+            raise CheckpointError(
+                f"episodes {(lo + bad[:5]).tolist()} of {store.path} differ from their checksums (a damaged "
+                "store, or actions this machine does not reproduce bit for bit)")
+        if states is None:
+            states = np.empty((k, *s.shape[1:]), np.float32)
+            actions = np.empty((k, *a.shape[1:]), np.float32)
+        states[lo - first : hi - first] = s
+        actions[lo - first : hi - first] = a
+    return {"states": states, "actions": actions}
+
+
+def _actions(store: h5.RowFile, genotypes, action_row, steps) -> np.ndarray:
+    """Actions of stored episodes: derived from the genotype, or read where stored."""
+    stored = action_row >= 0
+    n = len(genotypes)
+    out = None
+    if stored.any():
+        idx = action_row[stored]
+        block = store.read_rows("episodes/actions", int(idx.min()), int(idx.max()) + 1)[idx - idx.min()]
+        out = np.empty((n, *block.shape[1:]), np.float32)
+        out[stored] = block
+    if not stored.all():
+        derived = derived_actions(genotypes[~stored], steps)
+        if derived is None:
+            raise CheckpointError("stored genotypes are not controller parameters, yet their actions were not stored")
+        if out is None:
+            out = np.empty((n, *derived.shape[1:]), np.float32)
+        out[~stored] = derived
+    return out

@@ -1,0 +1,378 @@
+"""Incremental checkpoints (daqd.checkpoint): resume, keys, crash safety, cost, stale temporaries."""
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+from types import SimpleNamespace
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+import daqd.checkpoint as checkpoint
+from daqd import h5
+from daqd.checkpoint import Checkpoint, remove_stale_temporaries
+from daqd.experiment import DiscoverStage, checkpoint_path, discover
+from daqd.hexapod.controller import targets_batch
+from daqd.models.ensemble import EnsembleConfig
+from daqd.models.replay import ReplayBuffer
+from daqd.models.surrogates import DynamicsSurrogate
+from daqd.models.training import TrainingConfig
+from daqd.qd.discovery import DiscoveryConfig
+from daqd.tasks import get_task
+from daqd.trajectory import ACTION_DIM, STATE_DIM, T, Trajectory
+
+from fakes import fake_run, fake_states
+
+EPISODE_BYTES = (T + 1) * STATE_DIM * 4 + 36 * 8 + 8 + 4  # states, genotype, action_row, crc32
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def robot(params):
+    """The fake robot, commanding the controller's targets as the simulator does."""
+    params = np.asarray(params, float)
+    return Trajectory(fake_states(params), targets_batch(params))
+
+
+def zero_action_robot(params):
+    """Actions that are no function of the genotype: the store must keep them."""
+    params = np.asarray(params, float)
+    return Trajectory(fake_states(params), np.full((len(params), T, ACTION_DIM), 0.25) * params[:, :1, None])
+
+
+def make_run(capacity=2000, evaluator=robot, budget=900):
+    sur = DynamicsSurrogate(get_task("omni"), np.zeros(STATE_DIM), EnsembleConfig(hidden=(8, 8)),
+                            TrainingConfig(max_steps=10, batch_size=64), seed=0, replay_capacity=capacity)
+    return fake_run("daqd", budget=budget, seed=0, surrogate=sur, evaluator=evaluator,
+                    cfg=DiscoveryConfig(max_imagined_generations=2))
+
+
+def finish(run, ckpt=None):
+    while not run.finished:
+        run.step()
+        if ckpt is not None and not run.finished:
+            ckpt.save(run, {})
+    return run
+
+
+def assert_same_run(a, b):
+    np.testing.assert_array_equal(a.archive.genotypes, b.archive.genotypes)
+    np.testing.assert_array_equal(a.archive.fitness, b.archive.fitness)
+    np.testing.assert_array_equal(np.array(a.metrics), np.array(b.metrics))
+    for key, value in a.predictions_table().items():
+        np.testing.assert_array_equal(value, b.predictions_table()[key])
+    for x, y in zip(a.surrogate.buffer.arrays(), b.surrogate.buffer.arrays()):
+        np.testing.assert_array_equal(x, y)
+    for k, w in a.surrogate.model_state()["weights"].items():
+        np.testing.assert_array_equal(w, b.surrogate.model_state()["weights"][k])
+
+
+def resume(path, config=None, **kw):
+    ckpt = Checkpoint(path, config or {"test": 1})
+    loaded = ckpt.load()
+    assert loaded is not None
+    run = make_run(**kw)
+    run.load_state(loaded[0])
+    ckpt.attach(run)
+    return run, ckpt, loaded[1]
+
+
+# --- the ring and the resume -------------------------------------------------------
+
+
+def test_rebuilt_ring_equals_the_original_after_wraparound(tmp_path):
+    # capacity 1000 = 3 1/3 episodes: the oldest surviving episode is partly overwritten
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(1000)
+    buf.keep_journal()
+    run = SimpleNamespace(surrogate=SimpleNamespace(buffer=buf), seed=0, n_evals=0, budget=20,
+                          state=lambda: {"surrogate": {"replay": buf.state()}})
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
+    for n in (2, 1, 3, 1, 2):
+        g = rng.random((n, 36))
+        actions = targets_batch(g)
+        actions[0] += 1.0  # one episode per batch not derivable from its genotype: stored
+        buf.add_episodes(g, rng.normal(size=(n, T + 1, STATE_DIM)), actions)
+        ckpt.save(run, {})
+    assert buf.transitions_seen == 9 * T and len(buf) == 1000
+    state, _ = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1}).load()
+    again = ReplayBuffer.from_state(state["surrogate"]["replay"])
+    assert again.transitions_seen == buf.transitions_seen and len(again) == len(buf)
+    for x, y in zip(again.arrays(), buf.arrays()):
+        assert x.dtype == y.dtype == np.float32
+        np.testing.assert_array_equal(x, y)
+    draws = [b.sample(50, np.random.default_rng(3)) for b in (again, buf)]
+    for x, y in zip(*draws):
+        np.testing.assert_array_equal(x, y)
+    attrs = h5.read_file(tmp_path / "r.ckpt.h5", "daqd.checkpoint").attrs
+    assert attrs["episode_rows"] == 9 and attrs["action_rows"] == 5
+    with h5py.File(tmp_path / "r.ckpt.episodes.h5") as f:  # an ordinary HDF5 file, room for the budget
+        assert f["episodes/states"].shape == (20, T + 1, STATE_DIM)
+        assert (f["episodes/action_row"][:9] >= 0).sum() == 5
+
+
+def test_journal_keeps_only_what_the_ring_may_need():
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(2 * T)
+    buf.keep_journal()
+    for _ in range(5):
+        g = rng.random((1, 36))
+        buf.add_episodes(g, rng.normal(size=(1, T + 1, STATE_DIM)), targets_batch(g))
+    assert len(buf.journal()) == 2  # the two batches the ring holds
+    with pytest.raises(ValueError, match="add_episodes"):
+        buf.add(*(np.zeros((1, d)) for d in (STATE_DIM, ACTION_DIM, STATE_DIM)))
+
+
+@pytest.mark.parametrize("evaluator", [robot, zero_action_robot], ids=["derived_actions", "stored_actions"])
+def test_resumed_run_is_bit_identical(tmp_path, evaluator):
+    whole = finish(make_run(evaluator=evaluator))
+    part = make_run(evaluator=evaluator)
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
+    ckpt.attach(part)
+    for _ in range(3):  # beyond the capacity of 2000 transitions: the ring has wrapped
+        part.step()
+        ckpt.save(part, {})
+    assert part.surrogate.buffer.transitions_seen > 2000
+    resumed, ckpt, _ = resume(tmp_path / "r.ckpt.h5", evaluator=evaluator)
+    assert resumed.n_evals == part.n_evals
+    for x, y in zip(resumed.surrogate.buffer.arrays(), part.surrogate.buffer.arrays()):
+        np.testing.assert_array_equal(x, y)
+    resumed.step()
+    ckpt.save(resumed, {})  # a second generation of the checkpoint, from the resumed run
+    again, ckpt, _ = resume(tmp_path / "r.ckpt.h5", evaluator=evaluator)
+    assert_same_run(finish(again, ckpt), whole)
+
+
+# --- through discover(): model snapshots, the identical files -------------------------
+
+
+class Crash(Exception):
+    pass
+
+
+def fake_evaluator_class(crash_after=None):
+    class FakeEvaluator:
+        def __init__(self, workers=1, config=None):
+            self.evaluated = 0
+            self.start_state = np.zeros(STATE_DIM)
+
+        def evaluate(self, params):
+            if crash_after is not None and self.evaluated >= crash_after:
+                raise Crash  # as a kill: discover() leaves its checkpoint behind
+            self.evaluated += len(params)
+            return robot(params)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+    return FakeEvaluator
+
+
+TINY = DiscoverStage({"ensemble": {"hidden": [8, 8]}, "training": {"max_steps": 10},
+                      "discovery": {"max_imagined_generations": 2, "batch_size": 50, "min_imagined_additions": 20}})
+
+
+def _discover(monkeypatch, out, crash_after=None):
+    import daqd.hexapod.evaluator
+
+    monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", fake_evaluator_class(crash_after))
+    return discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+                    progress=False, checkpoint_every_s=0.0)
+
+
+def test_model_snapshots_survive_a_resume_and_files_are_identical(tmp_path, monkeypatch, caplog):
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "killed").mkdir()
+    whole = tmp_path / "whole" / "run.h5"
+    _discover(monkeypatch, whole)
+    out = tmp_path / "killed" / "run.h5"
+    with pytest.raises(Crash):
+        _discover(monkeypatch, out, crash_after=250)  # past the snapshot at 200
+    ckpt = checkpoint_path(out)
+    assert ckpt.exists() and not out.exists()
+    assert h5.read_file(ckpt, "daqd.checkpoint").attrs["model_snapshots"] == "[200]"
+    with caplog.at_level(logging.INFO):
+        _discover(monkeypatch, out)
+    assert "resumed" in caplog.text
+    assert not ckpt.exists() and not checkpoint.store_path(ckpt).exists()
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+    model = h5.read_file(out.with_name("model.h5"), "daqd.dynamics_model")
+    assert list(model.data["snapshots"]) == ["eval_200"]
+
+
+# --- keys ----------------------------------------------------------------------------
+
+
+def _saved(tmp_path, config=None):
+    run = make_run()
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", config or {"budget": 900, "training": {"lr": 0.001}})
+    ckpt.attach(run)
+    run.step()
+    ckpt.save(run, {})
+    return ckpt.path
+
+
+def test_other_code_starts_afresh_and_says_so(tmp_path, monkeypatch, caplog):
+    path = _saved(tmp_path)
+    written = checkpoint.source_hash()
+    monkeypatch.setattr(checkpoint, "source_hash", lambda: "f" * 64)
+    with caplog.at_level(logging.WARNING):
+        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
+    message = caplog.text
+    assert "other code" in message and "starting afresh" in message
+    assert written[:12] in message and "f" * 12 in message and "daqd 0.1.0" in message
+
+
+def test_other_arguments_start_afresh_naming_what_differs(tmp_path, caplog):
+    path = _saved(tmp_path)
+    with caplog.at_level(logging.WARNING):
+        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.01}}).load() is None
+    assert "other arguments/config" in caplog.text and "training.lr" in caplog.text
+    assert "other code" not in caplog.text
+
+
+def test_source_hash_covers_the_package_data_declared():
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert tuple(pyproject["tool"]["setuptools"]["package-data"]["daqd"]) == checkpoint.PACKAGE_DATA
+    h = checkpoint.source_hash()
+    assert len(h) == 64 and h == checkpoint.source_hash()
+
+
+def test_unreadable_checkpoint_is_ignored_with_a_warning(tmp_path, caplog):
+    path = tmp_path / "r.ckpt.h5"
+    path.write_bytes(b"not hdf5")
+    with caplog.at_level(logging.WARNING):
+        assert Checkpoint(path, {}).load() is None
+    assert "ignoring unreadable checkpoint" in caplog.text
+
+
+# --- crash safety ------------------------------------------------------------------
+
+
+def test_a_write_never_committed_loads_the_previous_state(tmp_path, monkeypatch):
+    whole = finish(make_run())
+    part = make_run()
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
+    ckpt.attach(part)
+    part.step()
+    ckpt.save(part, {})
+    committed = part.n_evals
+    part.step()
+
+    def crash(*args, **kwargs):  # killed after the store was appended, before the main file moved
+        raise Crash
+
+    monkeypatch.setattr(checkpoint.h5, "write_file", crash)
+    with pytest.raises(Crash):
+        ckpt.save(part, {})
+    monkeypatch.undo()
+    with h5py.File(checkpoint.store_path(ckpt.path)) as f:  # the uncommitted rows are there...
+        assert part.n_evals > committed and (f["episodes/crc32"][committed : part.n_evals] != 0).all()
+    resumed, ckpt, _ = resume(tmp_path / "r.ckpt.h5")  # ...and ignored
+    assert resumed.n_evals == committed
+    resumed.step()
+    ckpt.save(resumed, {})  # overwrites them
+    again, ckpt, _ = resume(tmp_path / "r.ckpt.h5")
+    assert_same_run(finish(again), whole)
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("states", "differ from their checksums"), ("crc32", "differ from their digest"),
+    ("genotypes", "differ from their checksums")])
+def test_a_damaged_store_is_refused(tmp_path, caplog, damage, message):
+    path = _saved(tmp_path)
+    rows = h5.read_file(path, "daqd.checkpoint").attrs["episode_rows"]
+    with h5py.File(checkpoint.store_path(path), "r+") as f:
+        ds = f[f"episodes/{damage}"]
+        index = (rows - 2,) + (0,) * (ds.ndim - 1)  # a row that refills the ring
+        ds[index] = ds[index] * 0.5 if damage == "genotypes" else ds[index] + 1  # genotypes stay in [0, 1]
+    with caplog.at_level(logging.WARNING):
+        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
+    assert message in caplog.text
+
+
+# --- cost --------------------------------------------------------------------------------
+
+
+def test_a_checkpoint_writes_only_the_new_episodes(tmp_path):
+    run = make_run(capacity=1_000_000, budget=2000)
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
+    ckpt.attach(run)
+    for _ in range(3):
+        run.step()
+    ckpt.save(run, {})
+    store = checkpoint.store_path(ckpt.path)
+    old_rows, old_disk, old_main = run.n_evals, checkpoint.disk_bytes(store), ckpt.path.stat().st_size
+    assert store.stat().st_size > 2000 * (T + 1) * STATE_DIM * 4 > 3 * old_disk  # allocated, not filled
+    before = store.read_bytes()
+    for _ in range(2):
+        run.step()
+    new_rows = run.n_evals - old_rows
+    ckpt.save(run, {})
+    grown = checkpoint.disk_bytes(store) - old_disk
+    assert new_rows * EPISODE_BYTES <= grown <= new_rows * EPISODE_BYTES + 8 * 4096
+    assert ckpt.last_save["episodes"] == new_rows
+    # the main file does not carry the episodes
+    assert ckpt.path.stat().st_size < old_main + 200 * 1024 < EPISODE_BYTES * 10
+    # the store's structure and the old rows are byte for byte what they were; only new rows changed
+    after = store.read_bytes()
+    with h5py.File(store) as f:
+        regions = {name: (f[name].id.get_offset(), f[name][0].nbytes) for name in
+                   ("episodes/genotypes", "episodes/states", "episodes/action_row", "episodes/crc32")}
+    first = min(offset for offset, _ in regions.values())
+    assert after[:first] == before[:first]
+    for name, (offset, row) in regions.items():
+        old = slice(offset, offset + old_rows * row)
+        assert after[old] == before[old], name
+        new = slice(old.stop, old.stop + new_rows * row)
+        assert after[new] != before[new], name
+    changed = np.flatnonzero(np.frombuffer(after, np.uint8) != np.frombuffer(before, np.uint8))
+    inside = np.zeros(len(changed), bool)
+    for offset, row in regions.values():
+        inside |= (changed >= offset + old_rows * row) & (changed < offset + (old_rows + new_rows) * row)
+    assert inside.all()
+
+
+# --- stale temporaries ------------------------------------------------------------------
+
+
+def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, caplog):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        names = {
+            f".run.h5.{dead.pid}.tmp": False,
+            f"run.ckpt.h5.{dead.pid}.tmp": False,
+            f".run.ckpt.h5.{dead.pid}.tmp": False,
+            f".run.ckpt.h5.{alive.pid}.tmp": True,  # a run still writing it
+            f".run.h5.{os.getpid()}.tmp": True,
+            f".other.h5.{dead.pid}.tmp": True,  # not this run's
+            "run.h5.tmp": True,
+        }
+        for name in names:
+            (tmp_path / name).write_bytes(b"x")
+        with caplog.at_level(logging.INFO):
+            removed = remove_stale_temporaries([tmp_path / "run.h5", tmp_path / "run.ckpt.h5", None])
+        assert sorted(p.name for p in removed) == sorted(n for n, keep in names.items() if not keep)
+        assert all((tmp_path / n).exists() == keep for n, keep in names.items())
+        assert f"process {dead.pid}" in caplog.text
+    finally:
+        alive.kill()
+        alive.wait()

@@ -31,8 +31,12 @@ def per_seed(root: Path) -> pd.DataFrame:
             c = h5.read_file(run_path, "daqd.run")
             m, p = c.data["metrics"], c.data["predictions"]
             seed = c.seed
-            ratio = sample_efficiency_ratio(sample_efficiency_long([run_path, *qd_runs]))
-            ratio = ratio[ratio.seed == str(seed)].set_index("metric")
+            try:
+                ratio = sample_efficiency_ratio(sample_efficiency_long([run_path, *qd_runs]))
+                ratio = ratio[ratio.seed == str(seed)].set_index("metric")
+                ratio_qd, ratio_size = ratio.loc["qd_score", "ratio_text"], ratio.loc["size", "ratio_text"]
+            except ValueError:  # no QD run of this seed (yet)
+                ratio_qd = ratio_size = "n/a"
             model = h5.read_file(run_path.with_name("model.h5"), "daqd.dynamics_model")
             tp, fp = m["true_pos"].sum(), m["false_pos"].sum()
             l = c.config["archive"]["l"]
@@ -40,7 +44,7 @@ def per_seed(root: Path) -> pd.DataFrame:
             rows.append({
                 "setting": setting_dir.name, "seed": seed, "n_evals": int(m["n_evals"][-1]),
                 "size": int(m["size"][-1]), "qd_score": float(m["qd_score"][-1]),
-                "ratio_qd_score": ratio.loc["qd_score", "ratio_text"], "ratio_size": ratio.loc["size", "ratio_text"],
+                "ratio_qd_score": ratio_qd, "ratio_size": ratio_size,
                 "tp_rate": tp / (tp + fp) if tp + fp else np.nan,
                 "desc_error_l": float(np.median(descriptor_error(p))) / l if len(p["iteration"]) else np.nan,
                 "trainings": int(len(model.data["training_history"]["steps"])),
@@ -51,6 +55,8 @@ def per_seed(root: Path) -> pd.DataFrame:
 
 
 def _ratio_median(texts: pd.Series) -> str:
+    if any(t == "n/a" for t in texts):
+        return "n/a"
     values = [np.inf if t.startswith(">") else float(t) for t in texts]
     med = float(np.median(values))
     return f"{med:.2f}" if np.isfinite(med) else "> " + min(t for t in texts if t.startswith(">"))[2:]

@@ -237,7 +237,8 @@ def test_slurm_profile_sets_threads_and_resources(wf):
     assert "Using workflow specific profile workflow/profiles/slurm" in out
     assert re.search(r"daqd discover --task omni --algo daqd .* --workers 32 ", out)
     assert re.search(r"daqd transfer .* --workers 32 ", out)
-    assert "slurm_account=<account>" in out
+    # no placeholder account or partition reaches sbatch (they are optional, set by the user)
+    assert "<account>" not in out and "<partition>" not in out
     assert re.search(r"runtime=1440\b", out)  # discover_daqd, "1440 * attempt"
 
 

@@ -86,6 +86,19 @@ def _write_tree(group: h5py.Group, tree: dict, compress: bool = True):
             group.create_dataset(key, data=arr, track_times=False, **kwargs)
 
 
+def _write_root_attrs(f: h5py.File, fmt: str, attrs: dict | None, config: dict | None, seed: int | None):
+    """The root attributes every daqd file carries, then the caller's, in a fixed order."""
+    root = {
+        "format": fmt,
+        "format_version": FORMAT_VERSIONS[fmt],
+        "daqd_version": __version__,
+        "config_json": json.dumps(config or {}, sort_keys=True),
+        "seed": -1 if seed is None else int(seed),
+    }
+    for key, value in {**root, **(attrs or {})}.items():
+        f.attrs[key] = _encode_attr(value)
+
+
 def write_file(
     path,
     fmt: str,
@@ -109,15 +122,7 @@ def write_file(
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=False) as f:
-            root = {
-                "format": fmt,
-                "format_version": FORMAT_VERSIONS[fmt],
-                "daqd_version": __version__,
-                "config_json": json.dumps(config or {}, sort_keys=True),
-                "seed": -1 if seed is None else int(seed),
-            }
-            for key, value in {**root, **(attrs or {})}.items():
-                f.attrs[key] = _encode_attr(value)
+            _write_root_attrs(f, fmt, attrs, config, seed)
             _write_tree(f, arrays, compress)
         os.replace(tmp, path)
     finally:
@@ -165,15 +170,7 @@ class RowFile:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with h5py.File(path, "w", libver=("earliest", "v110"), track_order=False) as f:
-            root = {
-                "format": fmt,
-                "format_version": FORMAT_VERSIONS[fmt],
-                "daqd_version": __version__,
-                "config_json": json.dumps(config or {}, sort_keys=True),
-                "seed": -1 if seed is None else int(seed),
-            }
-            for key, value in {**root, **(attrs or {})}.items():
-                f.attrs[key] = _encode_attr(value)
+            _write_root_attrs(f, fmt, attrs, config, seed)
             for name in sorted(datasets):
                 row_shape, dtype = datasets[name]
                 dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)

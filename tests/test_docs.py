@@ -15,9 +15,10 @@ THIS = Path(__file__).resolve()
 
 # paths that only exist outside a user's clone
 FORBIDDEN = {
-    "../shared": re.compile(re.escape("../shared")),
-    "/work/shared": re.compile(re.escape("/work/shared")),
-    "DESIGN.md": re.compile(re.escape("DESIGN.md")),
+    # spelt in parts so that this file does not itself name what it forbids
+    "../" + "shared": re.compile(re.escape("../" + "shared")),
+    "/work/" + "shared": re.compile(re.escape("/work/" + "shared")),
+    "DESIGN" + ".md": re.compile(re.escape("DESIGN" + ".md")),
     # a bare reference/ path (not the tail of a longer path such as a/reference/)
     "reference/": re.compile(r"(?<![\w./-])reference/"),
 }

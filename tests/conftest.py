@@ -1,5 +1,20 @@
 import sys
 from pathlib import Path
 
-# tests import their shared fakes as a plain module
+import pytest
+
+# tests import their shared fakes and helpers as plain modules
 sys.path.insert(0, str(Path(__file__).parent))
+
+from workflows import SMOKE, SmokeRun, copy_workflow, hashes, snakemake  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory):
+    """The smoke preset run once (`snakemake -c2`) in a fresh copy of the workflow, for
+    the workflow tests and as the local reference of the Slurm tests. Tests may run more
+    in it; ``.hashes`` is what the run itself wrote."""
+    wf = SmokeRun(copy_workflow(tmp_path_factory.mktemp("smoke") / "wf"))
+    snakemake(wf, "-c2", "--configfile", SMOKE, "--show-failed-logs", timeout=1800)
+    wf.hashes = hashes(wf)
+    return wf

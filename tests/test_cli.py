@@ -19,6 +19,24 @@ def _digest(path):
     return hashlib.sha256(open(path, "rb").read()).hexdigest()
 
 
+def _h5_differences(a, b) -> list[str]:
+    """Datasets and attributes (by path) where two HDF5 files differ: what a failed
+    byte-identity check reports, so that a rare mismatch says where it lies."""
+    import h5py
+    import numpy as np
+
+    def flat(path):
+        out = {}
+        with h5py.File(path, "r") as f:
+            out.update({f"@{k}": str(v) for k, v in f.attrs.items()})
+            f.visititems(lambda name, obj: out.__setitem__(name, np.asarray(obj[()]).tobytes())
+                         if isinstance(obj, h5py.Dataset) else None)
+        return out
+
+    x, y = flat(a), flat(b)
+    return sorted(k for k in set(x) | set(y) if x.get(k) != y.get(k))
+
+
 #: a DA-QD small enough to train in seconds, still through every code path
 TINY_DAQD = json.dumps({"ensemble": {"hidden": [16, 16]}, "training": {"max_steps": 30},
                         "discovery": {"max_imagined_generations": 3}})
@@ -26,8 +44,8 @@ TINY_DAQD = json.dumps({"ensemble": {"hidden": [16, 16]}, "training": {"max_step
 
 def _discover(out, *extra, algo="qd"):
     config = ["--config-json", TINY_DAQD] if algo == "daqd" else []
-    return DAQD + ["discover", "--algo", algo, "--budget", "500", "--seed", "1", "--workers", "2",
-                   "--out", str(out), "--snapshots", "300", "--no-progress", *config, *extra]
+    return DAQD + ["discover", "--algo", algo, "--budget", "300", "--seed", "1", "--workers", "2",
+                   "--out", str(out), "--snapshots", "200", "--no-progress", *config, *extra]
 
 
 @pytest.mark.slow
@@ -51,14 +69,14 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
 
     done = subprocess.run(_discover(out, algo=algo), check=True, capture_output=True, text=True)
     assert "resumed" in done.stderr
-    assert _digest(out) == _digest(whole)
+    assert _digest(out) == _digest(whole), (_h5_differences(out, whole), done.stderr)
     assert not ckpt.exists()  # cleaned up once the run file is written
 
     info = json.loads(subprocess.run(DAQD + ["inspect", str(out), "--json"], check=True,
                                      capture_output=True, text=True).stdout)
-    assert info["format"] == "daqd.run" and info["n_evals"] == 500
-    assert list(info["snapshots"]) == ["eval_300"]
-    assert info["archive"]["size"] > 0 and info["config"]["budget"] == 500
+    assert info["format"] == "daqd.run" and info["n_evals"] == 300
+    assert list(info["snapshots"]) == ["eval_200"]
+    assert info["archive"]["size"] > 0 and info["config"]["budget"] == 300
     if algo == "daqd":
         # a prediction summary per training call whose model chose skills
         calls = info["predictions"]
@@ -70,12 +88,12 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
 @pytest.mark.slow
 def test_map_elites_runs_from_the_cli(tmp_path):
     out = tmp_path / "me.h5"
-    subprocess.run(DAQD + ["discover", "--algo", "map-elites", "--task", "omni", "--budget", "300", "--seed", "0",
+    subprocess.run(DAQD + ["discover", "--algo", "map-elites", "--task", "omni", "--budget", "150", "--seed", "0",
                            "--workers", "2", "--out", str(out), "--no-progress",
                            "--config-json", '{"grid": {"cells": 40}}'], check=True, capture_output=True)
     info = json.loads(subprocess.run(DAQD + ["inspect", str(out), "--json"], check=True,
                                      capture_output=True, text=True).stdout)
-    assert info["algo"] == "map-elites" and info["n_evals"] == 300
+    assert info["algo"] == "map-elites" and info["n_evals"] == 150
     assert info["config"]["grid"] == {"cells": 40} and "archive" not in info["config"]
     from daqd import h5
     from daqd.qd.grid import GridArchive

@@ -10,13 +10,8 @@ rerun-trigger tests that edit package sources copy daqd/ as well, and never run 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import importlib
-import os
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -24,9 +19,7 @@ import pandas as pd
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
-SMOKE = "workflow/presets/smoke.yaml"
-PAPER = "workflow/presets/paper.yaml"
+from workflows import PAPER, REPO, SMOKE, copy_workflow, sha256, snakemake
 TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
 TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
 
@@ -34,35 +27,6 @@ TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
 # --------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------
-
-
-def _env():
-    env = dict(os.environ)
-    # the rules call the `daqd` console script of this environment
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    return env
-
-
-def snakemake(workdir: Path, *args, check=True, timeout=900) -> subprocess.CompletedProcess:
-    """`python -m snakemake ARGS` in workdir; stdout and stderr together in .stdout."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "snakemake", *map(str, args)],
-        cwd=workdir, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True, timeout=timeout,
-    )
-    if check and proc.returncode != 0:
-        raise AssertionError(f"snakemake {' '.join(map(str, args))} failed ({proc.returncode}):\n{proc.stdout}")
-    return proc
-
-
-def copy_workflow(dest: Path, with_package=False) -> Path:
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copy2(REPO / "Snakefile", dest / "Snakefile")
-    shutil.copy2(REPO / "config.yaml", dest / "config.yaml")
-    shutil.copytree(REPO / "workflow", dest / "workflow")
-    if with_package:
-        shutil.copytree(REPO / "daqd", dest / "daqd", ignore=shutil.ignore_patterns("__pycache__"))
-    return dest
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -446,21 +410,7 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
 # --------------------------------------------------------------------------------------
 
 
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-class SmokeRun(type(Path())):
-    hashes: dict
-
-
-@pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    """The smoke preset run once in a fresh copy; `.hashes` = sha256 of every result."""
-    wf = SmokeRun(copy_workflow(tmp_path_factory.mktemp("smoke") / "wf"))
-    snakemake(wf, "-c2", "--configfile", SMOKE, "--show-failed-logs", timeout=1800)
-    wf.hashes = {str(p.relative_to(wf)): sha256(p) for p in (wf / "results").rglob("*") if p.is_file()}
-    return wf
+# (the `smoke` fixture, session-wide: tests/conftest.py)
 
 
 @pytest.mark.slow

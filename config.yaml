@@ -63,7 +63,7 @@ sample_efficiency:
   algorithms: [random, qd, mqd, daqd]
   budget:
     random: 10000
-    qd: 10000          # also the QD@upper repertoire of the navigation experiment
+    qd: 20000          # 20 x DA-QD's B, the paper's ratio (10^6 vs 5*10^4); also QD@upper of the navigation experiment
     mqd: 5000
     daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
     map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)

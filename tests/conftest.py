@@ -9,6 +9,18 @@ sys.path.insert(0, str(Path(__file__).parent))
 from workflows import SMOKE, SmokeRun, copy_workflow, hashes, snakemake  # noqa: E402
 
 
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread for the test: with tiny tensors OpenMP's synchronisation costs
+    dominate, and explode on a shared machine."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def smoke(tmp_path_factory):
     """The smoke preset run once (`snakemake -c2`) in a fresh copy of the workflow, for

@@ -12,7 +12,6 @@ from types import SimpleNamespace
 import h5py
 import numpy as np
 import pytest
-import torch
 
 import daqd.checkpoint as checkpoint
 from daqd import h5
@@ -32,12 +31,8 @@ from fakes import fake_run, fake_states
 EPISODE_BYTES = (T + 1) * STATE_DIM * 4 + 36 * 8 + 8 + 4  # states, genotype, action_row, crc32
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# tiny models: one torch thread (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def robot(params):

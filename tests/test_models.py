@@ -21,13 +21,8 @@ from daqd.trajectory import T, Trajectory
 SMALL = EnsembleConfig(hidden=(32, 32))
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    # tiny tensors: OpenMP sync costs dominate and explode on a shared machine
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# tiny models: one torch thread (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 START = np.zeros(48)
 START[5] = -0.014
 

@@ -1,6 +1,5 @@
 """The ``daqd`` command: resume after SIGKILL, inspect, and bad input."""
 
-import hashlib
 import json
 import os
 import signal
@@ -12,29 +11,9 @@ import pytest
 
 from daqd.cli import main
 
+from files import h5_differences, sha256
+
 DAQD = [sys.executable, "-m", "daqd.cli"]
-
-
-def _digest(path):
-    return hashlib.sha256(open(path, "rb").read()).hexdigest()
-
-
-def _h5_differences(a, b) -> list[str]:
-    """Datasets and attributes (by path) where two HDF5 files differ: what a failed
-    byte-identity check reports, so that a rare mismatch says where it lies."""
-    import h5py
-    import numpy as np
-
-    def flat(path):
-        out = {}
-        with h5py.File(path, "r") as f:
-            out.update({f"@{k}": str(v) for k, v in f.attrs.items()})
-            f.visititems(lambda name, obj: out.__setitem__(name, np.asarray(obj[()]).tobytes())
-                         if isinstance(obj, h5py.Dataset) else None)
-        return out
-
-    x, y = flat(a), flat(b)
-    return sorted(k for k in set(x) | set(y) if x.get(k) != y.get(k))
 
 
 #: a DA-QD small enough to train in seconds, still through every code path
@@ -69,7 +48,7 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
 
     done = subprocess.run(_discover(out, algo=algo), check=True, capture_output=True, text=True)
     assert "resumed" in done.stderr
-    assert _digest(out) == _digest(whole), (_h5_differences(out, whole), done.stderr)
+    assert sha256(out) == sha256(whole), (h5_differences(out, whole), done.stderr)
     assert not ckpt.exists()  # cleaned up once the run file is written
 
     info = json.loads(subprocess.run(DAQD + ["inspect", str(out), "--json"], check=True,

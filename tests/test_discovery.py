@@ -158,9 +158,7 @@ def test_prediction_records_match_what_was_predicted_and_evaluated():
     # one record per real evaluation of a model-chosen skill, and none for the others
     assert len(p["iteration"]) == real_per_iter[imagined].sum() > 0
     assert set(p["iteration"]) == set(table["iteration"][imagined].astype(int))
-    # the real side is what the fake robot does, the predicted side the fake model's noisy copy
-    from fakes import fake_states
-
+    # the predicted side is the fake model's noisy copy of what the fake robot does
     noise = p["predicted_descriptors"] - p["descriptors"]
     assert 0.005 < noise.std() < 0.04
     assert np.all(p["training_call"] >= 0) and np.all(np.diff(p["training_call"]) >= 0)

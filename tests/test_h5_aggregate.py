@@ -1,5 +1,3 @@
-import hashlib
-
 import h5py
 import numpy as np
 import pandas as pd
@@ -8,14 +6,10 @@ import pytest
 from daqd import h5
 from daqd.aggregate import TABLE1_ROWS, sample_efficiency, sample_efficiency_long, write_table1
 from daqd.experiment import write_run
-from daqd.tasks import get_task
 from daqd.transfer import select_few_shot
 
 from fakes import fake_run
-
-
-def _digest(path):
-    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+from files import sha256
 
 
 def small_run(seed=0, budget=700, task="omni", algo="qd"):
@@ -30,7 +24,7 @@ def test_run_file_is_byte_identical_and_readable(tmp_path):
     for i in range(2):
         run = small_run()
         paths.append(write_run(tmp_path / f"run{i}.h5", run, {"task": "omni", "seed": 0}))
-    assert _digest(paths[0]) == _digest(paths[1])
+    assert sha256(paths[0]) == sha256(paths[1])
     data = h5.read_run(paths[0])
     assert data.n_evals == 700 and data.snapshots == (300,)
     np.testing.assert_array_equal(data.fitness, run.archive.fitness)
@@ -64,10 +58,10 @@ def test_readers_reject_wrong_files(tmp_path):
 
 def test_failed_write_keeps_the_previous_file(tmp_path):
     path = h5.write_file(tmp_path / "a.h5", "daqd.run", {"x": np.arange(3)})
-    before = _digest(path)
+    before = sha256(path)
     with pytest.raises(TypeError):
         h5.write_file(path, "daqd.run", {"x": np.array([object()])})
-    assert _digest(path) == before
+    assert sha256(path) == before
     assert [p.name for p in tmp_path.iterdir()] == ["a.h5"]  # no temporary left behind
 
 

@@ -339,7 +339,7 @@ def _straight_run_file(path, algo):
     genotypes, desc, outcome = straight_repertoire()
     m = len(genotypes)
     archive = {"genotypes": genotypes, "descriptors": desc, "fitness": np.zeros(m), "outcome": outcome, "disagreement": np.zeros(m)}
-    metrics = {"n_evals": np.array([100]), "archive_size": np.array([m])}
+    metrics = {"n_evals": np.array([100]), "size": np.array([m])}  # columns of a real run's /metrics
     h5.write_file(path, "daqd.run", {"archive": archive, "metrics": metrics}, attrs={"task": "omni", "algo": algo, "n_evals": 100}, config={}, seed=0)
     return path
 

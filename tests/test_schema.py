@@ -26,7 +26,7 @@ from daqd.models.config import EnsembleConfig
 from daqd.navigation.gp import GPConfig
 from daqd.navigation.mcts import MCTSConfig
 from daqd.navigation.rte import NavigationConfig
-from daqd.schema import SCHEMA_PATH, TRIAL_EXCLUDED, build_schema, main, render
+from daqd.schema import SCHEMA_PATH, TRIAL_EXCLUDED, main, render
 from daqd.tasks import TASKS, get_task
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -47,14 +47,13 @@ CANCELLED = ("discover_forward", "results/discovery/forward/qd_upper/seed0/run.h
 TIMEOUT = 3600
 
 
-
 def slurm(test):
     """Marks a test that needs the test cluster: `slurm`, and `slow` (`-m "not slow"` skips it)."""
     return pytest.mark.slurm(pytest.mark.slow(test))
 
 
 # --------------------------------------------------------------------------------------
-# helpers (as in tests/test_workflow.py)
+# helpers (the workflow copy and Snakemake runs: tests/workflows.py)
 # --------------------------------------------------------------------------------------
 
 
@@ -79,6 +78,27 @@ def differing(a: dict, b: dict) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
+#: what a Slurm run of TARGET must have written (and the local smoke run too)
+TABLE1_FILES = {
+    TARGET,
+    "results/discovery/omni/daqd/seed0/run.h5",
+    "results/discovery/omni/daqd/seed0/model.h5",
+    "results/transfer/seed0/transfer.h5",
+    "results/discovery/forward/qd_equivalent/seed0/run.h5",
+    CANCELLED[1],
+}
+
+
+def assert_as_local_and_up_to_date(wf: Path, smoke, cluster: dict) -> None:
+    """Every result of the Slurm run in ``wf`` (Table I and the files behind it) is
+    byte-identical to the local smoke run's, and a dry run has nothing left to do."""
+    remote = hashes(wf)
+    assert set(remote) >= TABLE1_FILES, sorted(remote)
+    assert differing(remote, {k: smoke.hashes.get(k) for k in remote}) == []
+    assert "Nothing to be done" in snakemake(wf, TARGET, "-n", "--configfile", SMOKE, "--workflow-profile", SMALL,
+                                             extra_env=cluster).stdout
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -97,7 +117,7 @@ def _cannot_run_cluster() -> str | None:
 
 
 # --------------------------------------------------------------------------------------
-# fixtures: the cluster, a local reference run, the Slurm run
+# fixtures: the cluster and the Slurm run (the local reference: `smoke`, tests/conftest.py)
 # --------------------------------------------------------------------------------------
 
 
@@ -209,18 +229,7 @@ def test_table1_through_slurm_is_byte_identical_to_a_local_run(slurm_run, smoke,
     state_of = dict(line.split("|") for line in states.split())
     assert all(state_of.get(j, "COMPLETED") == "COMPLETED" for j in subs), (subs, state_of)
 
-    remote = hashes(wf)
-    assert set(remote) >= {
-        TARGET,
-        "results/discovery/omni/daqd/seed0/run.h5",
-        "results/discovery/omni/daqd/seed0/model.h5",
-        "results/transfer/seed0/transfer.h5",
-        "results/discovery/forward/qd_equivalent/seed0/run.h5",
-        CANCELLED[1],
-    }, sorted(remote)
-    assert differing(remote, {k: smoke.hashes.get(k) for k in remote}) == []
-    assert "Nothing to be done" in snakemake(wf, TARGET, "-n", "--configfile", SMOKE, "--workflow-profile", SMALL,
-                                             extra_env=cluster).stdout
+    assert_as_local_and_up_to_date(wf, smoke, cluster)
 
 
 @slurm
@@ -265,11 +274,7 @@ def test_scancel_is_reported_and_rerun_incomplete_finishes_the_same(slurm_run, s
     done = snakemake(wf, TARGET, "--configfile", SMOKE, "--workflow-profile", SMALL, "--rerun-incomplete",
                      extra_env=cluster, timeout=TIMEOUT)
     assert list(submissions(done.stdout).values()) == [rule], done.stdout
-    remote = hashes(wf)
-    assert TARGET in remote and CANCELLED[1] in remote
-    assert differing(remote, {k: smoke.hashes.get(k) for k in remote}) == []
-    assert "Nothing to be done" in snakemake(wf, TARGET, "-n", "--configfile", SMOKE, "--workflow-profile", SMALL,
-                                             extra_env=cluster).stdout
+    assert_as_local_and_up_to_date(wf, smoke, cluster)
 
 
 # --------------------------------------------------------------------------------------

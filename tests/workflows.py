@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+from files import sha256
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = "workflow/presets/smoke.yaml"
@@ -45,10 +46,6 @@ def copy_workflow(dest: Path, with_package=False) -> Path:
     if with_package:
         shutil.copytree(REPO / "daqd", dest / "daqd", ignore=shutil.ignore_patterns("__pycache__"))
     return dest
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def hashes(wf: Path) -> dict[str, str]:

@@ -18,6 +18,13 @@ import numpy as np
 from daqd.trajectory import ACTION_DIM, STATE_DIM
 
 
+def _transitions(states: np.ndarray, actions: np.ndarray):
+    """(s_t, a_t, s_t+1) of episodes ``states`` (B, T+1, S), ``actions`` (B, T, A),
+    flattened episode by episode (as ``Trajectory.transitions``, for any S and A)."""
+    b, t = actions.shape[:2]
+    return states[:, :-1].reshape(b * t, -1), actions.reshape(b * t, -1), states[:, 1:].reshape(b * t, -1)
+
+
 class ReplayBuffer:
     def __init__(self, capacity: int = 1_000_000, state_dim: int = STATE_DIM, action_dim: int = ACTION_DIM):
         if capacity < 1:
@@ -68,8 +75,8 @@ class ReplayBuffer:
                 or states.shape[1] != actions.shape[1] + 1:
             raise ValueError(f"episodes need states (B, T+1, S) and actions (B, T, A), got {states.shape} "
                              f"and {actions.shape}")
-        b, t = actions.shape[:2]
-        self._add(states[:, :-1].reshape(b * t, -1), actions.reshape(b * t, -1), states[:, 1:].reshape(b * t, -1))
+        b = len(actions)
+        self._add(*_transitions(states, actions))
         if self._journal is None or b == 0:
             return
         if genotypes is None or len(genotypes) != b:
@@ -189,9 +196,8 @@ class ReplayBuffer:
         first, offset = divmod(skip, t)
         step = max(1, (1 << 16) // t)  # a few MB at a time, not one copy of everything
         for i in range(first, k, step):
-            s, a = np.asarray(states[i : i + step], np.float32), np.asarray(actions[i : i + step], np.float32)
-            n = len(a) * t
-            flat = (s[:, :-1].reshape(n, -1), a.reshape(n, -1), s[:, 1:].reshape(n, -1))
+            flat = _transitions(np.asarray(states[i : i + step], np.float32),
+                                np.asarray(actions[i : i + step], np.float32))
             cut = offset if i == first else 0
             buffer._add(*(x[cut:] for x in flat))
         if len(buffer) != size:

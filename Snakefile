@@ -27,6 +27,7 @@ include: "workflow/rules/discovery.smk"
 include: "workflow/rules/transfer.smk"
 include: "workflow/rules/navigation.smk"
 include: "workflow/rules/aggregate.smk"
+include: "workflow/rules/render.smk"
 
 
 rule all:
@@ -42,3 +43,5 @@ rule all:
         rules.plot_navigation.output.png,
         rules.plot_navigation_paths.output.png,
         rules.plot_model_accuracy.output.png if MODEL_BASED else [],
+        rules.render_skills.output.gif,
+        expand(rules.render_navigation.output.gif, repertoire=NAV_REPERTOIRES),

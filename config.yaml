@@ -85,3 +85,12 @@ navigation:
   trial:               # NavigationConfig of daqd.navigation (sim: the shared `sim` above)
     max_actions: 100   # RTE's cap; ~0.2 s per action (4 s of skill in pybullet + planning): cheap
     mcts: {trees: 4, iterations: 5000}   # the paper's planner: 0.06 s per action (daqd bench plan)
+
+# Pictures of skills (`snakemake -c2`, not results/table1.csv): results/figures/skills_omni.gif,
+# the repertoire figure's run replayed in pybullet, and one navigation replay per repertoire.
+render:
+  width: 320
+  height: 240
+  fps: 20
+  camera: follow       # or fixed: a top view of the whole path
+  count: 4             # the best skill, then the skills farthest apart in descriptor space

@@ -83,6 +83,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    value = _integer(text, "an integer >= 0")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2^63), got {text!r}")
+    return value
+
+
 def _seed(text: str) -> int:
     value = _integer(text, "a seed (an integer in [0, 2^63))")
     if not 0 <= value <= MAX_SEED:
@@ -384,6 +391,95 @@ def _add_inspect(sub):
     p.set_defaults(func=cmd_inspect)
 
 
+# --- render -----------------------------------------------------------------------
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    try:
+        return int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels (e.g. 320x240), got {text!r}") from None
+
+
+def cmd_render(args):
+    from daqd.config import from_dict
+    from daqd.render import RenderConfig, render
+
+    data = _stage_config(args)
+    for key in ("camera", "fps", "count"):
+        if getattr(args, key) is not None:
+            data[key] = getattr(args, key)
+    if args.size is not None:
+        data["width"], data["height"] = args.size
+    config = from_dict(RenderConfig, data, "render")
+    if args.index is not None and args.count is not None:
+        raise ValueError("give --index or --count, not both")
+    done = render(args.file, args.out, config, indices=args.index, damage=args.damage, world=args.world,
+                  repertoire=args.repertoire, progress=not args.no_progress)
+    what = f"skills {done['indices']}" if done["kind"] == "skills" else "navigation replay"
+    print(f"{args.out}: {what}, {done['frames']} frames")
+
+
+def _add_render(sub):
+    p = sub.add_parser(
+        "render", help="animate skills of a run file, or replay a navigation trial",
+        description=(
+            "RUN.h5[:EVALS]: replay chosen skills in pybullet (CPU renderer, no display) as a GIF, or MP4 "
+            "where imageio-ffmpeg is installed; by default the best skill and the skills farthest apart "
+            "in descriptor space, side by side. TRIAL.h5: a top view of the trial, one frame per action "
+            "(maze, executed path, measured pose, contacts, goal; with --repertoire also the GP's "
+            "prediction for each action)."))
+    p.add_argument("file", metavar="FILE", help="a run file (RUN.h5 or RUN.h5:EVALS) or a navigation trial file")
+    p.add_argument("--out", required=True, help="the animation to write (.gif or .mp4)")
+    p.add_argument("--index", type=_nonnegative_int, nargs="+", metavar="I",
+                   help="archive indices of the skills to draw (default: see --count)")
+    p.add_argument("--count", type=_positive_int, help="how many skills: the best, then the farthest apart (default 4)")
+    p.add_argument("--camera", choices=["follow", "fixed"], help="follow the base (default) or a fixed top view")
+    p.add_argument("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)")
+    p.add_argument("--fps", type=_positive_int, help="frames per second (default 20)")
+    p.add_argument("--damage", default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate")
+    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim", help="as in navigate")
+    p.add_argument("--repertoire", metavar="RUN.h5[:EVALS]",
+                   help="with a trial file: the repertoire it ran with, to draw the GP's predictions")
+    p.add_argument("--no-progress", action="store_true")
+    _add_config_options(p)
+    p.set_defaults(func=cmd_render)
+
+
+# --- reference --------------------------------------------------------------------
+
+
+def cmd_reference(args):
+    from daqd.reference import write_reference
+
+    written = write_reference(
+        args.results, args.folder, configs=args.config, benchmarks=args.benchmarks,
+        command=args.command_line, wall_time_s=args.wall_time,
+    )
+    print(f"{args.folder}: {len(written)} files")
+
+
+def _add_reference(sub):
+    p = sub.add_parser(
+        "reference", help="copy a finished run's tables and figures, with their provenance",
+        description=(
+            "Copy RESULTS' tables and figures (*.csv, *.md, figures/*.png; never HDF5) into OUT, "
+            "with the configuration files, the time of every Snakemake job (BENCHMARKS/**/*.tsv) "
+            "and PROVENANCE.md (commit, uncommitted changes, machine, command). OUT is replaced "
+            "as a whole: it must be empty, absent, or an earlier reference."))
+    p.add_argument("--results", default="results", help="the pipeline's results folder (default results)")
+    # dest is not `out`: main() checks --out as a file to write, this one is a folder
+    p.add_argument("--out", dest="folder", default="results/reference",
+                   help="the reference folder (default results/reference)")
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="a configuration file the run used (repeat for --configfile overlays)")
+    p.add_argument("--benchmarks", default="benchmarks", help="Snakemake's benchmark folder (default benchmarks)")
+    p.add_argument("--command-line", metavar="TEXT", help="the command that made the results, as run")
+    p.add_argument("--wall-time", type=_seconds, metavar="SECONDS", help="its wall time")
+    p.set_defaults(func=cmd_reference)
+
+
 # --- bench ------------------------------------------------------------------------
 
 BENCHES = ("sim", "archive", "imagine", "plan", "checkpoint")
@@ -430,7 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_SUBCOMMANDS = [_add_discover, _add_transfer, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_bench]
+_SUBCOMMANDS = [_add_discover, _add_transfer, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_render, _add_reference, _add_bench]
 
 
 def main(argv=None):

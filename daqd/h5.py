@@ -299,6 +299,12 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
     return f
 
 
+def file_format(path) -> str:
+    """The daqd format of ``path`` (FormatError if it is not a daqd file)."""
+    with open_check(path) as f:
+        return _decode_attr(f.attrs["format"])
+
+
 def read_file(path, expected: str | tuple[str, ...] | None = None) -> H5Contents:
     with open_check(path, expected) as f:
         attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
@@ -343,7 +349,7 @@ class RunData:
     snapshots: tuple[int, ...] = ()
 
 
-def _parse_spec(spec) -> tuple[Path, int | None]:
+def parse_spec(spec) -> tuple[Path, int | None]:
     """``"run.h5:50000"`` -> (run.h5, 50000); a plain path -> (path, None)."""
     spec = str(spec)
     head, sep, tail = spec.rpartition(":")
@@ -355,7 +361,7 @@ def _parse_spec(spec) -> tuple[Path, int | None]:
 def read_run(path, snapshot: int | None = None) -> RunData:
     """Read the final archive of a run file, or the snapshot at ``snapshot``
     evaluations. ``path`` may also be ``FILE:SNAPSHOT``."""
-    path, spec_snapshot = _parse_spec(path)
+    path, spec_snapshot = parse_spec(path)
     snapshot = snapshot if snapshot is not None else spec_snapshot
     content = read_file(path, "daqd.run")
     data, attrs = content.data, content.attrs

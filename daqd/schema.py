@@ -27,6 +27,7 @@ import yaml
 from daqd.algorithms import ALGORITHMS, COMMON_SECTIONS, CONFIG_SECTIONS
 from daqd.config import dataclass_schema
 from daqd.navigation.rte import N_LEGS, NavigationConfig
+from daqd.render import RenderConfig
 from daqd.tasks import TASKS
 
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
@@ -118,6 +119,7 @@ def build_schema() -> dict:
             notes.append(SECTION_NOTES[section])
         defs[section] = _section(cls, "; ".join(notes))
     defs["navigation_trial"] = navigation_trial_schema()
+    defs["render"] = _section(RenderConfig, "the skill sheet and the navigation replays; absent: these defaults")
 
     task_archive = {"$ref": "#/$defs/archive"}
     properties = {
@@ -175,6 +177,8 @@ def build_schema() -> dict:
         "Fig. 5 (RTE in a maze)",
     )
 
+    properties["render"] = {"$ref": "#/$defs/render"}
+
     sections = ", ".join(s for s in CONFIG_SECTIONS if s != "archive")
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -185,7 +189,7 @@ def build_schema() -> dict:
             f"passes to the daqd CLI ({sections}, tasks.*.archive, navigation.trial) are generated from the "
             "typed configs of the package, with their ranges and defaults; keys left out take the package's "
             "(paper) defaults, and so do the sections that are not required (ensemble, training, direct, "
-            "grid) when absent."
+            "grid, render) when absent."
         ),
         "type": "object",
         "additionalProperties": False,

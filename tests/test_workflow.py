@@ -92,6 +92,8 @@ def expected_jobs(config: dict) -> dict[str, int]:
         "plot_navigation_paths": 1,
         "sample_efficiency_ratio": int(bool({"mqd", "daqd"} & set(algos))),
         "plot_model_accuracy": int(bool({"mqd", "daqd"} & set(algos))),
+        "render_skills": 1,
+        "render_navigation": len(nav["repertoires"]),
         "all": 1,
     }
 
@@ -361,7 +363,8 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
 
     with open(wf / "daqd/navigation/__init__.py", "a") as f:
         f.write("\n# edited\n")
-    assert dry_run(wf, *cf) == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
+    assert dry_run(wf, *cf) == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths",
+                                                   "render_skills", "render_navigation", "all")}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/models/ensemble.py", "a") as f:
@@ -384,7 +387,10 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
 
     # navigation hyperparameters: the trials and what is drawn from them
     nav = with_override("nav.yaml", {"navigation": {"trial": {"max_actions": 4}}})
-    assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
+    assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths",
+                                        "render_navigation", "all")}
+    # how skills are drawn: the skill sheet only (the replays draw trials, at their own size)
+    assert with_override("render.yaml", {"render": {"fps": 5}}) == {"render_skills": 1, "all": 1}
     # the M-QD surrogate: the M-QD run and Fig. 3 only
     assert with_override("direct.yaml", {"direct": {"hidden": 8}}) == {
         "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "sample_efficiency_ratio": 1,

@@ -19,7 +19,7 @@ import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import pybullet as p
@@ -284,12 +284,31 @@ class HexapodSim:
         states = self._record(len(full) + 1, origin, full[:, self._slots], on_substep)
         return states, full.copy()
 
-    def episode(self, params) -> tuple[np.ndarray, np.ndarray]:
+    def episode(self, params, on_substep: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """States ``(episode_steps+1, 48)`` and commanded targets ``(episode_steps, 18)``
-        of one episode from the settled snapshot."""
+        of one episode from the settled snapshot. ``on_substep`` is called after every
+        physics substep (the renderer takes its frames there); it must not touch the world."""
         params = controller.validate_params(params, batch=False)[0]
         self._call(p.restoreState, self._snapshot)
-        return self._rollout(params, self._settled_pos)
+        return self._rollout(params, self._settled_pos, on_substep)
+
+    def restore(self) -> None:
+        """Put the world back in the settled snapshot (the state every episode starts in)."""
+        self._call(p.restoreState, self._snapshot)
+
+    @property
+    def client(self) -> int:
+        """The pybullet client id (for read-only queries such as rendering)."""
+        return self._client
+
+    @property
+    def bodies(self) -> dict[str, int]:
+        """pybullet body ids: ``robot``, ``floor``, and ``obstacles`` (a tuple)."""
+        return {"robot": self._robot, "floor": self._plane, "obstacles": self._obstacles}
+
+    def settled_position(self) -> np.ndarray:
+        """World position of the base after settling: where every episode starts."""
+        return self._settled_pos.copy()
 
     @property
     def active_slots(self) -> np.ndarray:

@@ -34,3 +34,9 @@ navigation:
   trial:
     max_actions: 3
     mcts: {trees: 1, iterations: 50}
+
+render:
+  width: 160
+  height: 120
+  fps: 10
+  count: 2

@@ -37,6 +37,8 @@ NAV_DAMAGES = [str(d) for d in NAV["damages"]]
 NAV_WORLDS = list(NAV["worlds"])
 # QD@B: the snapshot of the long omni QD run at B real evaluations (not another run).
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
+# the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
+FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
 
 
 def _check_config():
@@ -156,10 +158,12 @@ STAGE_SOURCES = {
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
     "plot": CORE + ("plots.py", "algorithms.py"),  # labels and colours
     "plot_paths": CORE + ("plots.py", "algorithms.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
+    "render": CORE + SIMULATION + ("render.py", "navigation"),  # replays skills, the GP and the maze
 }
 # not run by any rule: cli.py only parses arguments (listing it would rerun every stage
-# for a change to one subcommand); the rest serves inspect, benchmarks and the schema
-UNTRACKED_SOURCES = ("cli.py", "inspect.py", "accuracy.py", "schema.py", "benchmarks")
+# for a change to one subcommand); the rest serves inspect, benchmarks, the schema and
+# `daqd reference` (run by hand after the workflow)
+UNTRACKED_SOURCES = ("cli.py", "inspect.py", "accuracy.py", "schema.py", "benchmarks", "reference.py")
 
 
 def stage_sources(stage):
@@ -249,10 +253,13 @@ def forward_budget_args(wildcards):
     return f"--budget {CONTINUAL['qd_equivalent']}"
 
 
-def repertoire_run(wildcards):
+def repertoire_algo(repertoire):
     """DA-QD@B is the DA-QD run; QD@B and QD@upper are the long omni QD run."""
-    algo = "daqd" if wildcards.repertoire == "daqd" else "qd"
-    return omni_run(algo, wildcards.seed)
+    return "daqd" if repertoire == "daqd" else "qd"
+
+
+def repertoire_run(wildcards):
+    return omni_run(repertoire_algo(wildcards.repertoire), wildcards.seed)
 
 
 def repertoire_snapshot(wildcards):
@@ -272,6 +279,18 @@ def model_based_runs():
 
 def navigation_trials():
     return expand(PATH.trial, repertoire=NAV_REPERTOIRES, damage=NAV_DAMAGES, world=NAV_WORLDS, seed=SEEDS)
+
+
+def replay_trial(wildcards):
+    """The trial a navigation replay draws: the first damage and world, the figure's seed."""
+    return PATH.trial.format(repertoire=wildcards.repertoire, damage=NAV_DAMAGES[0], world=NAV_WORLDS[0],
+                             seed=FIGURE_SEED)
+
+
+def replay_repertoire(wildcards):
+    """The run whose repertoire that trial used (its snapshot: repertoire_snapshot)."""
+    return omni_run(repertoire_algo(wildcards.repertoire), FIGURE_SEED)
+
 
 
 _check_config()

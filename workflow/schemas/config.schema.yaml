@@ -10,7 +10,7 @@ description: 'config.yaml merged with any --configfile. Every mapping is closed 
   to the daqd CLI (sim, grid, discovery, ensemble, training, direct, tasks.*.archive, navigation.trial)
   are generated from the typed configs of the package, with their ranges and defaults; keys left out take
   the package''s (paper) defaults, and so do the sections that are not required (ensemble, training, direct,
-  grid) when absent.'
+  grid, render) when absent.'
 type: object
 additionalProperties: false
 required:
@@ -447,6 +447,43 @@ $defs:
             - std
             - var
             default: std
+  render:
+    description: 'RenderConfig of daqd.render (the skill sheet and the navigation replays; absent: these
+      defaults). How skills are drawn: image size, frame rate, camera, how many skills.'
+    type: object
+    additionalProperties: false
+    properties:
+      width:
+        description: frame width (px)
+        type: integer
+        minimum: 64
+        maximum: 1920
+        default: 320
+      height:
+        description: frame height (px)
+        type: integer
+        minimum: 64
+        maximum: 1080
+        default: 240
+      fps:
+        description: frames per second (at most the 100 Hz control rate)
+        type: integer
+        minimum: 1
+        maximum: 100
+        default: 20
+      camera:
+        description: 'follow: a camera that follows the base; fixed: a top view of the whole path'
+        enum:
+        - follow
+        - fixed
+        default: follow
+      count:
+        description: 'skills drawn from a run file: the best, then the farthest-apart descriptors (ignored
+          with explicit indices)'
+        type: integer
+        minimum: 1
+        maximum: 36
+        default: 4
 properties:
   seeds:
     description: replications; every experiment runs once per seed
@@ -614,3 +651,5 @@ properties:
           - reality-gap
       trial:
         $ref: '#/$defs/navigation_trial'
+  render:
+    $ref: '#/$defs/render'

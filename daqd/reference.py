@@ -1,0 +1,157 @@
+"""Reference results: a finished run's tables and figures, copied beside the facts that
+made them, so that they can be committed (``results/reference/``) and compared with.
+
+Only the small, readable artefacts are copied (CSV, Markdown, PNG); HDF5 files stay
+out of the repository. The provenance file names the commit, whether the working tree
+had uncommitted changes, the configuration files (copied too), the machine, and the
+time every Snakemake job took (from its ``benchmark:`` file), so that each number in the
+reference can be traced to the code and settings that made it.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import subprocess
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pandas as pd
+
+#: what a reference holds, relative to the results folder
+PATTERNS = ("*.csv", "*.md", "figures/*.png")
+PROVENANCE = "PROVENANCE.md"
+JOB_TIMES = "job_times.csv"
+
+
+def artefacts(results: Path, out: Path) -> list[Path]:
+    """The results folder's tables and figures (relative paths, sorted), never a file
+    under ``out`` itself."""
+    results, out = Path(results), Path(out).resolve()
+    found = set()
+    for pattern in PATTERNS:
+        for path in results.glob(pattern):
+            if path.is_file() and out not in path.resolve().parents:
+                found.add(path.relative_to(results))
+    return sorted(found)
+
+
+def _git(repo: Path, *args: str) -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return done.stdout.rstrip("\n")
+
+
+def commit(repo: Path) -> dict:
+    """HEAD's hash and subject, and the paths with uncommitted changes (reference and
+    results folders aside: they are what is being written)."""
+    head = _git(repo, "rev-parse", "HEAD")
+    if head is None:
+        return {"commit": None, "subject": None, "dirty": []}
+    status = _git(repo, "status", "--porcelain", "--untracked-files=no") or ""
+    dirty = [line[3:] for line in status.splitlines() if not line[3:].startswith("results/")]
+    return {"commit": head, "subject": _git(repo, "log", "-1", "--format=%s"), "dirty": dirty}
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpus": os.cpu_count(), "cpu": cpu, "python": platform.python_version(), "system": platform.platform()}
+
+
+def job_times(benchmarks: Path) -> pd.DataFrame:
+    """One row per Snakemake job that wrote a ``benchmark:`` file: its path (which names
+    rule, task and seed) and seconds; empty when there are none."""
+    rows = []
+    for path in sorted(Path(benchmarks).rglob("*.tsv")):
+        table = pd.read_csv(path, sep="\t")
+        if "s" not in table.columns or table.empty:
+            raise ValueError(f"{path}: not a Snakemake benchmark file (no 's' column)")
+        rows.append({"job": path.relative_to(benchmarks).with_suffix("").as_posix(), "seconds": float(table["s"].iloc[-1])})
+    return pd.DataFrame(rows, columns=["job", "seconds"])
+
+
+def write_reference(results, out, configs=(), benchmarks=None, repo=".", command: str | None = None,
+                    wall_time_s: float | None = None) -> list[Path]:
+    """Copy ``results``' tables and figures into ``out`` (emptied first: a reference is
+    one run's, never a mixture), with ``configs`` and the provenance. Returns the
+    files written, relative to ``out``."""
+    results, out, repo = Path(results), Path(out), Path(repo)
+    if out.resolve() in (results.resolve(), *results.resolve().parents):
+        raise ValueError(f"--out {out} would hold the results folder {results}: give a folder inside it or elsewhere")
+    files = artefacts(results, out)
+    if not files:
+        raise ValueError(f"{results} holds no tables or figures ({', '.join(PATTERNS)}): run the pipeline first")
+    configs = [Path(c) for c in configs]
+    for c in configs:
+        if not c.is_file():
+            raise ValueError(f"config file {c} does not exist")
+    if out.exists() and any(out.iterdir()) and not (out / PROVENANCE).is_file():
+        raise ValueError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
+    times = job_times(benchmarks) if benchmarks is not None and Path(benchmarks).is_dir() else None
+    # everything is read and checked before the old reference is removed
+    if out.exists():
+        shutil.rmtree(out)
+    written = []
+    for rel in files:
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(results / rel, out / rel)
+        written.append(rel)
+    for c in configs:
+        target = Path("config") / c.name
+        (out / target).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(c, out / target)
+        written.append(target)
+    if times is not None:
+        times.to_csv(out / JOB_TIMES, index=False)
+        written.append(Path(JOB_TIMES))
+    facts = {**commit(repo), "machine": machine(), "command": command, "wall_time_s": wall_time_s,
+             "written": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
+    (out / PROVENANCE).write_text(provenance_text(facts, written, times, configs))
+    return sorted([*written, Path(PROVENANCE)])
+
+
+def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> str:
+    m = facts["machine"]
+    lines = [
+        "# Reference results: provenance",
+        "",
+        "Written by `daqd reference`; the files beside this one are copies of a pipeline run's",
+        "tables and figures. Rerunning the command below on the commit below reproduces them",
+        "(byte-identical on the same machine; see the README on threads and BLAS).",
+        "",
+        f"- commit: `{facts['commit']}`" + (f" ({facts['subject']})" if facts["subject"] else ""),
+        "- uncommitted changes: " + (", ".join(f"`{d}`" for d in facts["dirty"]) if facts["dirty"] else "none"),
+        f"- command: `{facts['command']}`" if facts["command"] else "- command: not recorded",
+        "- configuration: " + (", ".join(f"`config/{Path(c).name}`" for c in configs) if configs else "not recorded"),
+        f"- machine: {m['cpus']} CPUs ({m['cpu']}), Python {m['python']}, {m['system']}",
+        f"- written: {facts['written']}",
+    ]
+    if facts["wall_time_s"] is not None:
+        lines.append(f"- wall time of the command: {_duration(facts['wall_time_s'])}")
+    if times is not None and len(times):
+        lines += ["", f"Job times (`{JOB_TIMES}`, from Snakemake's benchmark files): {len(times)} jobs, "
+                  f"{_duration(times['seconds'].sum())} in all (jobs ran two at a time where cores allowed).", ""]
+        groups = times.assign(group=times["job"].str.replace(r"_?seed\d+$", "", regex=True))
+        summary = groups.groupby("group")["seconds"].agg(["count", "min", "max"])
+        lines += ["| jobs | count | min | max |", "|---|---|---|---|"]
+        lines += [f"| `{g}` | {int(r['count'])} | {_duration(r['min'])} | {_duration(r['max'])} |"
+                  for g, r in summary.iterrows()]
+    lines += ["", "Files:", ""] + [f"- `{Path(f).as_posix()}`" for f in files]
+    return "\n".join(lines) + "\n"
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h} h {m:02d} min" if h else f"{m} min {s:02d} s"

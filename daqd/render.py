@@ -1,0 +1,453 @@
+"""Animations of skills and of navigation trials (``daqd render``).
+
+A skill is replayed in the same pybullet world as its evaluation (same :class:`SimConfig`,
+same settled snapshot), so the picture shows the episode the archive scored; frames come
+from pybullet's CPU renderer (``ER_TINY_RENDERER``: no display, no GPU) between physics
+substeps. Floor marks (a 0.25 m grid, the omni descriptor's target) are drawn into the
+image only where the segmentation mask says "floor", so the robot hides them as a real
+mark on the ground would be hidden. Everything is a pure function of the run file and the
+options: the same call writes the same frames.
+
+A navigation trial is replayed from its trial file alone (top view, one frame per action);
+given the repertoire it was run with, the GP's prediction for each chosen skill is drawn
+too, recomputed by replaying the trial's observations through the same GP.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from daqd.config import ConfigError, check_bounds, param
+
+#: robot colours (RGBA): a red body the eye (and the tests) can find, dark legs
+BODY_RGBA = (0.85, 0.15, 0.1, 1.0)
+LEG_RGBA = (0.2, 0.2, 0.25, 1.0)
+GRID_STEP = 0.25  # m between floor lines
+GRID_RGB = (150, 150, 150)
+TARGET_RGB = (30, 90, 220)
+CAPTION_H = 18  # px of the caption band
+FOV = 50.0  # vertical field of view (degrees)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """How skills are drawn: image size, frame rate, camera, how many skills."""
+
+    width: int = param(320, ge=64, le=1920, doc="frame width (px)")
+    height: int = param(240, ge=64, le=1080, doc="frame height (px)")
+    fps: int = param(20, ge=1, le=100, doc="frames per second (at most the 100 Hz control rate)")
+    camera: Literal["follow", "fixed"] = param(
+        "follow", doc="follow: a camera that follows the base; fixed: a top view of the whole path")
+    count: int = param(4, ge=1, le=36, doc="skills drawn from a run file: the best, then the farthest-apart "
+                                           "descriptors (ignored with explicit indices)")
+
+    def __post_init__(self):
+        check_bounds(self, "render")
+        if self.camera not in ("follow", "fixed"):
+            raise ConfigError(f"render.camera must be 'follow' or 'fixed', got {self.camera!r}")
+
+
+# --- which skills ---------------------------------------------------------------------
+
+
+def pick_skills(descriptors, fitness, count: int) -> np.ndarray:
+    """The best skill (highest fitness, lowest index on ties), then greedy
+    farthest-point picks in descriptor space: a few skills spread over the repertoire."""
+    d = np.asarray(descriptors, dtype=np.float64)
+    f = np.asarray(fitness, dtype=np.float64)
+    if len(d) == 0:
+        raise ValueError("the repertoire is empty: no skill to render")
+    count = min(int(count), len(d))
+    chosen = [int(np.argmax(f))]
+    nearest = np.linalg.norm(d - d[chosen[0]], axis=1)
+    while len(chosen) < count:
+        nxt = int(np.argmax(nearest))  # argmax: the lowest index among equals
+        chosen.append(nxt)
+        nearest = np.minimum(nearest, np.linalg.norm(d - d[nxt], axis=1))
+    return np.array(chosen, dtype=np.int64)
+
+
+# --- cameras --------------------------------------------------------------------------
+
+
+def _matrices(p, config: RenderConfig, target, eye=None, up=(0.0, 0.0, 1.0), distance=0.9):
+    aspect = config.width / config.height
+    proj = p.computeProjectionMatrixFOV(FOV, aspect, 0.02, 20.0)
+    if eye is None:  # the follow camera: behind and to the side, looking down at the base
+        view = p.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[float(target[0]), float(target[1]), 0.05], distance=distance,
+            yaw=35.0, pitch=-30.0, roll=0.0, upAxisIndex=2)
+    else:
+        view = p.computeViewMatrix(list(map(float, eye)), list(map(float, target)), list(up))
+    return view, proj
+
+
+def fixed_view(start_xy, end_xy, config: RenderConfig):
+    """Eye and target of the top view that holds the start, the end and a margin:
+    image right is world +x, image up is world +y."""
+    start, end = np.asarray(start_xy, float), np.asarray(end_xy, float)
+    centre = (start + end) / 2
+    span = np.abs(end - start) + 1.0  # the robot's 0.5 m legspan on both ends, and a margin
+    half_v = max(span[1], span[0] * config.height / config.width) / 2
+    height = half_v / math.tan(math.radians(FOV / 2))
+    return (centre[0], centre[1], height), (centre[0], centre[1], 0.0)
+
+
+def project(points, view, proj, width, height) -> np.ndarray:
+    """World points (N, 3) to pixel coordinates (N, 2) through pybullet's column-major
+    view and projection matrices; points behind the camera get NaN."""
+    v = np.asarray(view, dtype=np.float64).reshape(4, 4).T
+    pr = np.asarray(proj, dtype=np.float64).reshape(4, 4).T
+    pts = np.c_[np.asarray(points, dtype=np.float64), np.ones(len(points))]
+    clip = pts @ (pr @ v).T
+    w = clip[:, 3:4]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = np.where(w > 1e-9, clip[:, :2] / w, np.nan)
+    return np.c_[(ndc[:, 0] + 1) / 2 * width, (1 - ndc[:, 1]) / 2 * height]
+
+
+# --- drawing --------------------------------------------------------------------------
+
+
+def _floor_overlay(view, proj, config: RenderConfig, centre, target_xy=None):
+    """An RGBA image of the floor marks around ``centre``: grid lines, and a ring at
+    the descriptor's target position."""
+    from PIL import Image, ImageDraw
+
+    img = Image.new("RGBA", (config.width, config.height), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(img)
+    cx, cy = (math.floor(c / GRID_STEP) * GRID_STEP for c in centre[:2])
+    reach = 3.0
+    ticks = np.arange(-reach, reach + 1e-9, GRID_STEP)
+    line = np.linspace(-reach, reach, 25)
+    for t in ticks:
+        for pts in (np.c_[cx + t + 0 * line, cy + line, 0 * line], np.c_[cx + line, cy + t + 0 * line, 0 * line]):
+            px = project(pts, view, proj, config.width, config.height)
+            px = px[np.all(np.isfinite(px), axis=1)]
+            if len(px) > 1:
+                draw.line([tuple(q) for q in px], fill=(*GRID_RGB, 255), width=1)
+    if target_xy is not None:
+        a = np.linspace(0, 2 * np.pi, 33)
+        for radius, width in ((0.05, 3), (0.012, 4)):
+            ring = np.c_[target_xy[0] + radius * np.cos(a), target_xy[1] + radius * np.sin(a), 0 * a]
+            px = project(ring, view, proj, config.width, config.height)
+            if np.all(np.isfinite(px)):
+                draw.line([tuple(q) for q in px], fill=(*TARGET_RGB, 255), width=width)
+    return np.asarray(img)
+
+
+def _caption(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    draw.rectangle([0, 0, frame.shape[1], CAPTION_H * len(lines)], fill=(255, 255, 255))
+    for i, text in enumerate(lines):
+        draw.text((4, 3 + CAPTION_H * i), text, fill=(0, 0, 0))
+    return np.asarray(img)
+
+
+def _colour_robot(p, sim) -> None:
+    robot, client = sim.bodies["robot"], sim.client
+    p.changeVisualShape(robot, -1, rgbaColor=BODY_RGBA, physicsClientId=client)
+    for link in range(p.getNumJoints(robot, physicsClientId=client)):
+        p.changeVisualShape(robot, link, rgbaColor=LEG_RGBA, physicsClientId=client)
+
+
+# --- skills ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Skill:
+    """What the caption and the target mark say about one skill of a run file."""
+
+    index: int
+    genotype: np.ndarray
+    descriptor: np.ndarray
+    fitness: float
+    task: str
+
+
+def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderConfig(), damage=(),
+                 world: str = "sim", caption: bool = True):
+    """Frames (F, H, W, 3) uint8 of one episode of ``skill``, and the episode's states."""
+    import pybullet as p
+
+    from daqd.hexapod.sim import REALITY_GAP, HexapodSim, SimConfig
+    from daqd.navigation.rte import damage_label
+    from daqd.tasks import OMNI_HALF_RANGE
+
+    sim_config = sim_config or SimConfig()
+    every = max(1, round(1.0 / (config.fps * sim_config.control_dt)))  # control steps per frame
+    perturbation = REALITY_GAP if world == "reality-gap" else None
+    frames, seg_masks, views = [], [], []
+    with HexapodSim(sim_config, removed_legs=damage, perturbation=perturbation) as sim:
+        _colour_robot(p, sim)
+        robot, floor, client = sim.bodies["robot"], sim.bodies["floor"], sim.client
+        start = sim.settled_position()
+        target_xy = None
+        if skill.task == "omni":
+            target_xy = start[:2] + np.asarray(skill.descriptor[:2]) * 2 * OMNI_HALF_RANGE - OMNI_HALF_RANGE
+        fixed = None
+        if config.camera == "fixed":
+            end = target_xy if target_xy is not None else start[:2]
+            fixed = _matrices(p, config, *fixed_view(start[:2], end, config)[::-1], up=(0.0, 1.0, 0.0))
+        substeps = [0]
+
+        def grab():
+            if fixed is None:
+                base = p.getBasePositionAndOrientation(robot, physicsClientId=client)[0]
+                view, proj = _matrices(p, config, base)
+            else:
+                view, proj = fixed
+            _, _, rgb, _, seg = p.getCameraImage(config.width, config.height, view, proj,
+                                                 renderer=p.ER_TINY_RENDERER, physicsClientId=client)
+            frames.append(np.asarray(rgb, dtype=np.uint8).reshape(config.height, config.width, 4)[..., :3])
+            seg_masks.append(np.asarray(seg).reshape(config.height, config.width) == floor)
+            views.append((view, proj))
+
+        def on_substep():
+            substeps[0] += 1
+            if substeps[0] % (every * sim_config.substeps) == 0:
+                grab()
+
+        sim.restore()
+        grab()  # frame 0: the settled robot, where the episode starts
+        states, _ = sim.episode(skill.genotype, on_substep=on_substep)
+    out = []
+    final = states[-1, 3:5]
+    lines = [f"skill {skill.index}: fitness {skill.fitness:.3f}",
+             "descriptor (" + ", ".join(f"{v:.2f}" for v in skill.descriptor) + f"), moved ({final[0]:+.2f}, {final[1]:+.2f}) m"]
+    if damage or world != "sim":
+        lines.append(f"damage: {damage_label(tuple(damage))}, world: {world}")
+    centre = start if fixed is None else np.r_[(start[:2] + (target_xy if target_xy is not None else start[:2])) / 2, 0]
+    overlay = None
+    for frame, floor_mask, (view, proj) in zip(frames, seg_masks, views):
+        if overlay is None or fixed is None:  # a fixed camera sees the same floor marks throughout
+            overlay = _floor_overlay(view, proj, config, centre if fixed is not None else view_centre(view), target_xy)
+        alpha = (overlay[..., 3:4] / 255.0) * floor_mask[..., None]
+        frame = (frame * (1 - alpha) + overlay[..., :3] * alpha).round().astype(np.uint8)
+        out.append(_caption(frame, lines) if caption else frame)
+    return np.stack(out), states
+
+
+def view_centre(view) -> np.ndarray:
+    """Where a view matrix's camera stands (world x, y, z): the grid is drawn around it."""
+    v = np.asarray(view, dtype=np.float64).reshape(4, 4).T
+    return -v[:3, :3].T @ v[:3, 3]
+
+
+def sheet(animations: list[np.ndarray], columns: int | None = None) -> np.ndarray:
+    """Tile animations (each (F, H, W, 3), same shape) into one (F, rows*H, cols*W, 3),
+    row by row; empty cells are white."""
+    if not animations:
+        raise ValueError("no animation to tile")
+    shape = animations[0].shape
+    if any(a.shape != shape for a in animations):
+        raise ValueError(f"animations differ in shape: {sorted({a.shape for a in animations})}")
+    cols = columns or math.ceil(math.sqrt(len(animations)))
+    rows = math.ceil(len(animations) / cols)
+    blank = np.full(shape, 255, dtype=np.uint8)
+    cells = list(animations) + [blank] * (rows * cols - len(animations))
+    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], axis=2) for r in range(rows)], axis=1)
+
+
+# --- files ----------------------------------------------------------------------------
+
+FORMATS = (".gif", ".mp4")
+
+
+def check_animation_path(out) -> Path:
+    out = Path(out)
+    if out.suffix.lower() not in FORMATS:
+        raise ValueError(f"{out}: unknown animation format {out.suffix!r}; use one of {', '.join(FORMATS)}")
+    return out
+
+
+def write_animation(frames: np.ndarray, out, fps: float) -> Path:
+    """Write (F, H, W, 3) uint8 frames as a GIF (Pillow) or an MP4 (imageio-ffmpeg, if
+    installed), through a temporary file: a failure leaves no partial file behind."""
+    out = check_animation_path(out)
+    suffix = out.suffix.lower()
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
+        raise ValueError(f"frames must be (F, H, W, 3) uint8 with F >= 1, got {frames.shape} {frames.dtype}")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp{suffix}")
+    try:
+        if suffix == ".gif":
+            from PIL import Image
+
+            images = [Image.fromarray(f) for f in frames]
+            # GIF durations are whole centiseconds
+            duration = max(20, int(round(100.0 / fps)) * 10)
+            images[0].save(tmp, save_all=True, append_images=images[1:], duration=duration, loop=0, optimize=False)
+        else:
+            try:
+                import imageio_ffmpeg
+            except ImportError:
+                raise ValueError(f"{out}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
+                                 "or write a .gif") from None
+            h, w = frames.shape[1:3]
+            # H.264 wants even sizes
+            frames = frames[:, : h - h % 2, : w - w % 2]
+            writer = imageio_ffmpeg.write_frames(str(tmp), (frames.shape[2], frames.shape[1]), fps=fps,
+                                                 macro_block_size=1, ffmpeg_log_level="error")
+            writer.send(None)
+            for f in frames:
+                writer.send(np.ascontiguousarray(f))
+            writer.close()
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def read_gif(path) -> np.ndarray:
+    """Frames (F, H, W, 3) uint8 of a GIF (tests, and a reader's own checks)."""
+    from PIL import Image, ImageSequence
+
+    with Image.open(path) as img:
+        return np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(img)])
+
+
+# --- navigation replay ----------------------------------------------------------------
+
+
+def _gp_predictions(trial, repertoire) -> np.ndarray:
+    """(n, 3) world poses the GP predicted for each chosen skill, from the measured pose
+    it was planned from: the trial's observations replayed through the same GP."""
+    from daqd.config import from_dict
+    from daqd.navigation.gp import RepertoireGP, outcome_to_prior
+    from daqd.navigation.rte import NavigationConfig
+
+    config = from_dict(NavigationConfig, {k: v for k, v in trial.config.items() if k in NavigationConfig.__dataclass_fields__})
+    gp = RepertoireGP.from_config(repertoire.descriptors, outcome_to_prior(repertoire.outcome), config.gp)
+    measured, skills, outcomes = trial.data["measured_poses"], trial.data["skills"], trial.data["outcomes"]
+    if len(repertoire.genotypes) <= (skills.max() if len(skills) else -1):
+        raise ValueError(f"{repertoire.path}: {len(repertoire.genotypes)} skills, but the trial chose skill "
+                         f"{int(skills.max())}: not the repertoire of this trial")
+    out = np.empty((len(skills), 3))
+    for k, (skill, seen) in enumerate(zip(skills, outcomes)):
+        dx, dy, c, s = gp.mean[skill]
+        x0, y0, th0 = measured[k]
+        out[k] = (x0 + math.cos(th0) * dx - math.sin(th0) * dy, y0 + math.sin(th0) * dx + math.cos(th0) * dy,
+                  th0 + math.atan2(s, c))
+        gp.observe(int(skill), seen)
+    return out
+
+
+def navigation_frames(trial_path, repertoire=None, size: int = 480) -> np.ndarray:
+    """One top-view frame per action of a trial (and the start): the maze, the
+    executed path so far (true poses), the pose the robot measured, the GP's predicted
+    end of the current action (given the repertoire), contacts, the goal and the end."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from daqd import h5
+    from daqd.navigation.maze import load_maze
+
+    trial = h5.read_file(trial_path, "daqd.navigation_trial")
+    summary = h5.attr_json(trial.attrs, "summary")
+    maze = load_maze(summary["maze"])
+    poses, measured = trial.data["poses"], trial.data["measured_poses"]
+    contact = trial.data["contact"].astype(bool)
+    planned = None
+    if repertoire is not None:
+        planned = _gp_predictions(trial, h5.read_run(repertoire) if not hasattr(repertoire, "outcome") else repertoire)
+    n = len(poses) - 1
+    dpi = 100
+    xmin, xmax, ymin, ymax = maze.bounds
+    # the map's aspect, and room for the two title lines
+    fig, ax = plt.subplots(figsize=(size / dpi, (size * (ymax - ymin) / (xmax - xmin) + 40) / dpi), dpi=dpi)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.86)
+    frames = []
+    try:
+        for k in range(n + 1):
+            ax.clear()
+            for x, y, r in maze.obstacles:
+                ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
+            ax.plot(*maze.start[:2], "k^", ms=6)
+            ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="g", lw=1.5))
+            ax.plot(poses[: k + 1, 0], poses[: k + 1, 1], "-", color="tab:blue", lw=1.2, label="executed")
+            ax.plot(measured[k, 0], measured[k, 1], "o", ms=3, color="tab:blue", mfc="none", label="measured")
+            hits = np.flatnonzero(contact[:k]) + 1
+            if len(hits):
+                ax.plot(poses[hits, 0], poses[hits, 1], "o", ms=5, color="tab:orange", label="contact")
+            if planned is not None and k < n:
+                ax.annotate("", xy=planned[k, :2], xytext=measured[k, :2],
+                            arrowprops=dict(arrowstyle="->", color="tab:purple", lw=1.2, ls="--"))
+                ax.plot([], [], "--", color="tab:purple", label="GP prediction")
+            x, y, th = poses[k]
+            ax.arrow(x, y, 0.12 * math.cos(th), 0.12 * math.sin(th), width=0.012, color="k", lw=0)
+            status = ""
+            if k == n:
+                status = {"goal": ": goal", "collision": ": collision", "out_of_map": ": out of map",
+                          "cap": ": action cap"}[summary["termination"]]
+                if summary["termination"] in ("collision", "out_of_map", "cap"):
+                    ax.plot(x, y, "x", ms=10, mew=2.5, color="tab:red")
+            ax.set_title(f"{summary['repertoire']} seed {summary['seed']}, damage {summary['damage']}, "
+                         f"{summary['world']}\naction {k}/{n}{status}", fontsize=7)
+            ax.set_xlim(xmin, xmax)
+            ax.set_ylim(ymin, ymax)
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            ax.legend(fontsize=5, loc="lower right", framealpha=0.8)
+            fig.canvas.draw()
+            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    finally:
+        plt.close(fig)
+    return np.stack(frames)
+
+
+# --- the command ----------------------------------------------------------------------
+
+
+def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damage=None, world: str = "sim",
+           repertoire=None, progress: bool = True) -> dict:
+    """``daqd render``: a run file (``RUN.h5[:EVALS]``) gives an animation of chosen
+    skills (one, or a sheet of several); a trial file gives its navigation replay.
+    Returns what was drawn (for the log)."""
+    from tqdm import tqdm
+
+    from daqd import h5
+    from daqd.hexapod.sim import SimConfig
+    from daqd.navigation.rte import parse_damage
+
+    check_animation_path(out)
+    file_path, _ = h5.parse_spec(path)
+    fmt = h5.file_format(file_path)
+    if fmt == "daqd.navigation_trial":
+        if indices is not None or damage is not None or world != "sim":
+            raise ValueError(f"{file_path} is a navigation trial: --index, --damage and --world apply to run files")
+        frames = navigation_frames(file_path, repertoire)
+        write_animation(frames, out, fps=4)
+        return {"kind": "navigation", "frames": len(frames)}
+    if fmt != "daqd.run":
+        raise h5.FormatError(f"{file_path}: a {fmt} file; daqd render draws run files and navigation trials")
+    if repertoire is not None:
+        raise ValueError("--repertoire goes with a navigation trial file, not with a run file")
+    run = h5.read_run(path)
+    sim_config = h5.read_file(file_path, "daqd.run").config.get("sim")
+    sim_config = SimConfig(**sim_config) if sim_config else SimConfig()
+    legs = parse_damage(damage)
+    if indices is None:
+        indices = pick_skills(run.descriptors, run.fitness, config.count)
+    bad = [i for i in indices if not 0 <= i < len(run.genotypes)]
+    if bad:
+        raise ValueError(f"{path}: skill indices {bad} out of range: the repertoire has {len(run.genotypes)} skills")
+    animations = []
+    for i in tqdm(indices, desc="render", unit="skill", disable=not progress, leave=False):
+        skill = Skill(int(i), run.genotypes[i], run.descriptors[i], float(run.fitness[i]), run.task)
+        animations.append(skill_frames(skill, sim_config, config, legs, world)[0])
+    frames = animations[0] if len(animations) == 1 else sheet(animations)
+    every = max(1, round(1.0 / (config.fps * sim_config.control_dt)))
+    write_animation(frames, out, fps=1.0 / (every * sim_config.control_dt))
+    return {"kind": "skills", "indices": [int(i) for i in indices], "frames": len(frames)}

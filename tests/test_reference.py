@@ -1,0 +1,120 @@
+"""`daqd reference`: a run's tables and figures with their provenance, and the committed
+reference folder that Snakemake must never take for its outputs."""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from daqd.cli import main
+from daqd.reference import PROVENANCE, artefacts, write_reference
+from test_workflow import dry_run, expected_jobs, merged_config
+from workflows import REPO, copy_workflow
+
+
+def fake_results(root):
+    results = root / "results"
+    (results / "figures").mkdir(parents=True)
+    (results / "discovery" / "omni" / "qd" / "seed0").mkdir(parents=True)
+    (results / "table1.csv").write_text("algorithm,size\nDA-QD,12\n")
+    (results / "table1.md").write_text("| algorithm | size |\n")
+    (results / "figures" / "sample_efficiency.png").write_bytes(b"\x89PNG fake")
+    (results / "discovery" / "omni" / "qd" / "seed0" / "run.h5").write_bytes(b"HDF5")
+    (results / "discovery" / "omni" / "qd" / "seed0" / "notes.csv").write_text("deep,1\n")
+    bench = root / "benchmarks" / "discover"
+    bench.mkdir(parents=True)
+    for seed, s in ((0, 61.5), (1, 70.25)):
+        (bench / f"omni_daqd_seed{seed}.tsv").write_text(f"s\th:m:s\tmax_rss\n{s}\t0:01:01\t500\n")
+    config = root / "config.yaml"
+    config.write_text("seeds: [0, 1]\n")
+    return results, root / "benchmarks", config
+
+
+def git_repo(root):
+    for args in (["init", "-q"], ["add", "config.yaml"],
+                 ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "the config"]):
+        subprocess.run(["git", "-C", str(root), *args], check=True)
+    return subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
+def test_copies_tables_and_figures_with_their_provenance(tmp_path):
+    results, bench, config = fake_results(tmp_path)
+    head = git_repo(tmp_path)
+    config.write_text("seeds: [0, 1, 2]\n")  # an uncommitted change the provenance must name
+    out = results / "reference"
+    written = write_reference(results, out, configs=[config], benchmarks=bench, repo=tmp_path,
+                              command="snakemake -c2", wall_time_s=3725)
+    names = {p.as_posix() for p in written}
+    assert names == {"table1.csv", "table1.md", "figures/sample_efficiency.png", "config/config.yaml",
+                     "job_times.csv", PROVENANCE}
+    assert (out / "table1.csv").read_text() == "algorithm,size\nDA-QD,12\n"
+    assert (out / "config" / "config.yaml").read_text() == "seeds: [0, 1, 2]\n"
+    text = (out / PROVENANCE).read_text()
+    assert f"commit: `{head}` (the config)" in text
+    assert "uncommitted changes: `config.yaml`" in text
+    assert "`snakemake -c2`" in text and "1 h 02 min" in text
+    assert "| `discover/omni_daqd` | 2 | 1 min 02 s | 1 min 10 s |" in text
+    assert (out / "job_times.csv").read_text().splitlines() == [
+        "job,seconds", "discover/omni_daqd_seed0,61.5", "discover/omni_daqd_seed1,70.25"]
+
+
+def test_a_second_reference_replaces_the_first_and_never_copies_itself(tmp_path):
+    results, bench, config = fake_results(tmp_path)
+    out = results / "reference"
+    write_reference(results, out, benchmarks=bench, repo=tmp_path)
+    (results / "table1.md").unlink()
+    assert "reference/table1.csv" not in {p.as_posix() for p in artefacts(results, out)}
+    write_reference(results, out, benchmarks=bench, repo=tmp_path)
+    assert not (out / "table1.md").exists()
+    assert not (out / "reference").exists()
+    assert "commit: `None`" in (out / PROVENANCE).read_text()  # not a git checkout: said, not guessed
+
+
+def test_refuses_a_folder_that_is_not_a_reference_and_leaves_it_alone(tmp_path, capsys):
+    results, bench, config = fake_results(tmp_path)
+    precious = tmp_path / "mine"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("years of work")
+    assert main(["reference", "--results", str(results), "--out", str(precious)]) == 2
+    assert "not a reference folder" in capsys.readouterr().err
+    assert (precious / "thesis.tex").read_text() == "years of work"
+    assert main(["reference", "--results", str(results), "--out", str(tmp_path)]) == 2
+    assert "would hold the results folder" in capsys.readouterr().err
+    assert (results / "table1.csv").exists()
+
+
+def test_bad_inputs_are_named(tmp_path, capsys):
+    results, bench, config = fake_results(tmp_path)
+    assert main(["reference", "--results", str(tmp_path / "nothing"), "--out", str(tmp_path / "r")]) == 2
+    assert "holds no tables or figures" in capsys.readouterr().err
+    (bench / "discover" / "broken.tsv").write_text("seconds\n1\n")
+    assert main(["reference", "--results", str(results), "--out", str(tmp_path / "r"),
+                 "--benchmarks", str(bench)]) == 2
+    assert "broken.tsv: not a Snakemake benchmark file" in capsys.readouterr().err
+    assert main(["reference", "--results", str(results), "--out", str(tmp_path / "r"),
+                 "--config", str(tmp_path / "missing.yaml")]) == 2
+    assert "missing.yaml does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(SystemExit):
+        main(["reference", "--wall-time", "-3"])
+
+
+def test_git_tracks_the_reference_and_ignores_the_outputs():
+    def ignored(path):
+        return subprocess.run(["git", "-C", str(REPO), "check-ignore", "-q", path]).returncode == 0
+
+    assert ignored("results/table1.csv")
+    assert ignored("results/discovery/omni/daqd/seed0/run.h5")
+    assert not ignored("results/reference/table1.csv")
+    assert not ignored("results/reference/figures/model_accuracy.png")
+
+
+def test_a_committed_reference_is_not_taken_for_outputs(tmp_path):
+    wf = copy_workflow(tmp_path / "wf")
+    ref = wf / "results" / "reference"
+    (ref / "figures").mkdir(parents=True)
+    for name in ("table1.csv", "table1.md", "sample_efficiency_ratio.csv", "figures/model_accuracy.png"):
+        (ref / name).write_text("reference\n")
+    assert dry_run(wf) == expected_jobs(merged_config())

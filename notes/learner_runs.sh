@@ -16,6 +16,7 @@ cap='"discovery":{"max_imagined_generations":100}'
 declare -A SETTINGS=(
   [authors]="{\"training\":{\"max_steps\":2000,\"train_every_iterations\":40,\"train_every_evals\":500},$cap}"
   [every_2k]="{\"training\":{\"max_steps\":2000,\"train_every_iterations\":1},$cap}"
+  [every_500]="{\"training\":{\"max_steps\":500,\"train_every_iterations\":1},$cap}"
   [every_10k]="{\"training\":{\"max_steps\":10000,\"train_every_iterations\":1},$cap}"
   [early_stop]="{\"training\":{\"max_steps\":100000,\"train_every_iterations\":1},$cap}"
 )

@@ -65,7 +65,7 @@ def test_a_second_reference_replaces_the_first_and_never_copies_itself(tmp_path)
     out = results / "reference"
     write_reference(results, out, benchmarks=bench, repo=tmp_path)
     (results / "table1.md").unlink()
-    assert "reference/table1.csv" not in {p.as_posix() for p in artefacts(results, out)}
+    assert all(p.parts[0] != out.name for p in artefacts(results, out))
     write_reference(results, out, benchmarks=bench, repo=tmp_path)
     assert not (out / "table1.md").exists()
     assert not (out / "reference").exists()

@@ -98,6 +98,10 @@ def expected_jobs(config: dict) -> dict[str, int]:
     }
 
 
+#: the jobs a change to the navigation trials reruns: the trials and everything drawn from them
+TRIAL_DOWNSTREAM = ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "render_navigation", "all")
+
+
 def write_yaml(path: Path, data: dict) -> Path:
     path.write_text(yaml.safe_dump(data))
     return path
@@ -363,8 +367,8 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
 
     with open(wf / "daqd/navigation/__init__.py", "a") as f:
         f.write("\n# edited\n")
-    assert dry_run(wf, *cf) == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths",
-                                                   "render_skills", "render_navigation", "all")}
+    # render.py replays the GP and draws the maze: the skill sheet reruns too
+    assert dry_run(wf, *cf) == {k: full[k] for k in (*TRIAL_DOWNSTREAM, "render_skills")}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/models/ensemble.py", "a") as f:
@@ -387,8 +391,7 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
 
     # navigation hyperparameters: the trials and what is drawn from them
     nav = with_override("nav.yaml", {"navigation": {"trial": {"max_actions": 4}}})
-    assert nav == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths",
-                                        "render_navigation", "all")}
+    assert nav == {k: full[k] for k in TRIAL_DOWNSTREAM}
     # how skills are drawn: the skill sheet only (the replays draw trials, at their own size)
     assert with_override("render.yaml", {"render": {"fps": 5}}) == {"render_skills": 1, "all": 1}
     # the M-QD surrogate: the M-QD run and Fig. 3 only
@@ -477,7 +480,7 @@ def test_smoke_params_change_reruns_only_its_stage(smoke):
     override = write_yaml(smoke / "nav.yaml", {"navigation": {"trial": {"max_actions": 2}}})
     counts = dry_run(smoke, "--configfile", SMOKE, override)
     full = expected_jobs(merged_config(SMOKE))
-    assert counts == {k: full[k] for k in ("navigate", "navigation_table", "plot_navigation", "plot_navigation_paths", "all")}
+    assert counts == {k: full[k] for k in TRIAL_DOWNSTREAM}
     summary = snakemake(smoke, "--summary", "--configfile", SMOKE, override).stdout
     trial = next(l for l in summary.splitlines() if l.startswith("results/navigation/daqd/none/sim/seed0/"))
     assert "params changed" in trial

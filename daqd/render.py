@@ -31,7 +31,7 @@ LEG_RGBA = (0.2, 0.2, 0.25, 1.0)
 GRID_STEP = 0.25  # m between floor lines
 GRID_RGB = (150, 150, 150)
 TARGET_RGB = (30, 90, 220)
-CAPTION_H = 18  # px of the caption band
+CAPTION_H = 13  # px per caption line
 FOV = 50.0  # vertical field of view (degrees)
 
 
@@ -149,7 +149,7 @@ def _caption(frame: np.ndarray, lines: list[str]) -> np.ndarray:
     draw = ImageDraw.Draw(img)
     draw.rectangle([0, 0, frame.shape[1], CAPTION_H * len(lines)], fill=(255, 255, 255))
     for i, text in enumerate(lines):
-        draw.text((4, 3 + CAPTION_H * i), text, fill=(0, 0, 0))
+        draw.text((3, 1 + CAPTION_H * i), text, fill=(0, 0, 0))
     return np.asarray(img)
 
 
@@ -222,8 +222,10 @@ def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderCon
         states, _ = sim.episode(skill.genotype, on_substep=on_substep)
     out = []
     final = states[-1, 3:5]
-    lines = [f"skill {skill.index}: fitness {skill.fitness:.3f}",
-             "descriptor (" + ", ".join(f"{v:.2f}" for v in skill.descriptor) + f"), moved ({final[0]:+.2f}, {final[1]:+.2f}) m"]
+    # short lines: a sheet's cells may be 160 px wide
+    lines = [f"skill {skill.index}, fitness {skill.fitness:.3f}",
+             "descriptor (" + ", ".join(f"{v:.2f}" for v in skill.descriptor) + ")",
+             f"moved ({final[0]:+.2f}, {final[1]:+.2f}) m"]
     if damage or world != "sim":
         lines.append(f"damage: {damage_label(tuple(damage))}, world: {world}")
     centre = start if fixed is None else np.r_[(start[:2] + (target_xy if target_xy is not None else start[:2])) / 2, 0]

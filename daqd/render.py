@@ -172,6 +172,8 @@ class Skill:
     descriptor: np.ndarray
     fitness: float
     task: str
+    #: where the archive says the skill ends, (x, y) from its start: what a fixed camera frames
+    moved: tuple[float, float] = (0.0, 0.0)
 
 
 def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderConfig(), damage=(),
@@ -196,8 +198,8 @@ def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderCon
             target_xy = start[:2] + np.asarray(skill.descriptor[:2]) * 2 * OMNI_HALF_RANGE - OMNI_HALF_RANGE
         fixed = None
         if config.camera == "fixed":
-            end = target_xy if target_xy is not None else start[:2]
-            fixed = _matrices(p, config, *fixed_view(start[:2], end, config)[::-1], up=(0.0, 1.0, 0.0))
+            eye, target = fixed_view(start[:2], start[:2] + np.asarray(skill.moved), config)
+            fixed = _matrices(p, config, target, eye=eye, up=(0.0, 1.0, 0.0))
         substeps = [0]
 
         def grab():
@@ -228,11 +230,10 @@ def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderCon
              f"moved ({final[0]:+.2f}, {final[1]:+.2f}) m"]
     if damage or world != "sim":
         lines.append(f"damage: {damage_label(tuple(damage))}, world: {world}")
-    centre = start if fixed is None else np.r_[(start[:2] + (target_xy if target_xy is not None else start[:2])) / 2, 0]
     overlay = None
     for frame, floor_mask, (view, proj) in zip(frames, seg_masks, views):
         if overlay is None or fixed is None:  # a fixed camera sees the same floor marks throughout
-            overlay = _floor_overlay(view, proj, config, centre if fixed is not None else view_centre(view), target_xy)
+            overlay = _floor_overlay(view, proj, config, view_centre(view), target_xy)
         alpha = (overlay[..., 3:4] / 255.0) * floor_mask[..., None]
         frame = (frame * (1 - alpha) + overlay[..., :3] * alpha).round().astype(np.uint8)
         out.append(_caption(frame, lines) if caption else frame)
@@ -447,7 +448,8 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
         raise ValueError(f"{path}: skill indices {bad} out of range: the repertoire has {len(run.genotypes)} skills")
     animations = []
     for i in tqdm(indices, desc="render", unit="skill", disable=not progress, leave=False):
-        skill = Skill(int(i), run.genotypes[i], run.descriptors[i], float(run.fitness[i]), run.task)
+        skill = Skill(int(i), run.genotypes[i], run.descriptors[i], float(run.fitness[i]), run.task,
+                      tuple(run.outcome[i, :2]))
         animations.append(skill_frames(skill, sim_config, config, legs, world)[0])
     frames = animations[0] if len(animations) == 1 else sheet(animations)
     every = max(1, round(1.0 / (config.fps * sim_config.control_dt)))

@@ -105,7 +105,7 @@ def test_rendering_does_not_change_the_skill(run_file):
     from daqd.hexapod.sim import HexapodSim
 
     i, run = farthest_skill(run_file)
-    skill = Skill(i, run.genotypes[i], run.descriptors[i], float(run.fitness[i]), "omni")
+    skill = Skill(i, run.genotypes[i], run.descriptors[i], float(run.fitness[i]), "omni", tuple(run.outcome[i, :2]))
     frames, states = skill_frames(skill, config=SMALL)
     with HexapodSim() as sim:
         plain, _ = sim.episode(run.genotypes[i])
@@ -154,7 +154,7 @@ def test_default_sheet_and_damage(run_file, tmp_path, capsys):
     assert read_gif(out).shape == (16, 128, 160, 3)  # 2 x 2 skills
     # a removed leg: the same skill ends elsewhere, and fewer dark (leg) pixels show
     i, run = farthest_skill(run_file)
-    skill = Skill(i, run.genotypes[i], run.descriptors[i], float(run.fitness[i]), "omni")
+    skill = Skill(i, run.genotypes[i], run.descriptors[i], float(run.fitness[i]), "omni", tuple(run.outcome[i, :2]))
     cfg = RenderConfig(width=160, height=120, fps=10, camera="fixed")
     intact, s0 = skill_frames(skill, config=cfg, caption=False)
     damaged, s1 = skill_frames(skill, config=cfg, damage=(1,), caption=False)

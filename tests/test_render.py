@@ -90,11 +90,18 @@ def test_writer_formats_and_no_partial_files(tmp_path):
     with pytest.raises(ValueError, match=r"\(F, H, W, 3\) uint8"):
         write_animation(frames.astype(float), tmp_path / "b.gif", fps=10)
     try:
-        import imageio_ffmpeg  # noqa: F401
+        import imageio_ffmpeg
     except ImportError:
         with pytest.raises(ValueError, match="imageio-ffmpeg"):
             write_animation(frames, tmp_path / "a.mp4", fps=10)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif"]
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif"]
+        return
+    # odd sizes are cut to even ones, which H.264 needs
+    odd = np.random.default_rng(1).integers(0, 255, (5, 17, 21, 3), dtype=np.uint8)
+    reader = imageio_ffmpeg.read_frames(str(write_animation(odd, tmp_path / "a.mp4", fps=10)))
+    meta = next(reader)
+    assert meta["size"] == (20, 16) and meta["fps"] == 10 and sum(1 for _ in reader) == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.mp4"]
 
 
 # --- skills in pybullet ------------------------------------------------------------------

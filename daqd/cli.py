@@ -455,7 +455,7 @@ def cmd_reference(args):
 
     written = write_reference(
         args.results, args.folder, configs=args.config, benchmarks=args.benchmarks,
-        command=args.command_line, wall_time_s=args.wall_time,
+        command=args.command_line, wall_time_s=args.wall_time, rev=args.commit,
     )
     print(f"{args.folder}: {len(written)} files")
 
@@ -477,6 +477,9 @@ def _add_reference(sub):
     p.add_argument("--benchmarks", default="benchmarks", help="Snakemake's benchmark folder (default benchmarks)")
     p.add_argument("--command-line", metavar="TEXT", help="the command that made the results, as run")
     p.add_argument("--wall-time", type=_seconds, metavar="SECONDS", help="its wall time")
+    p.add_argument("--commit", default="HEAD", metavar="REV",
+                   help="the commit the run was made at, if later commits came since (default HEAD); "
+                        "pipeline files changed between it and HEAD are named")
     p.set_defaults(func=cmd_reference)
 
 

@@ -45,15 +45,24 @@ def _git(repo: Path, *args: str) -> str | None:
     return done.stdout.rstrip("\n")
 
 
-def commit(repo: Path) -> dict:
-    """HEAD's hash and subject, and the paths with uncommitted changes (reference and
-    results folders aside: they are what is being written)."""
-    head = _git(repo, "rev-parse", "HEAD")
+#: what a run is made of: a change here between the run's commit and HEAD is named
+PIPELINE_PATHS = ("daqd", "workflow", "Snakefile", "config.yaml", "pyproject.toml")
+
+
+def commit(repo: Path, rev: str = "HEAD") -> dict:
+    """The run's commit (``rev``, default HEAD) and subject, the paths with uncommitted
+    changes (the results folder aside: it is what is being copied), and the pipeline files
+    that changed between ``rev`` and HEAD (a reference written after later commits)."""
+    head = _git(repo, "rev-parse", "--verify", f"{rev}^{{commit}}")
     if head is None:
-        return {"commit": None, "subject": None, "dirty": []}
+        if rev != "HEAD" and _git(repo, "rev-parse", "HEAD") is not None:
+            raise ValueError(f"--commit {rev}: not a commit of {repo}")
+        return {"commit": None, "subject": None, "dirty": [], "changed_since": []}
     status = _git(repo, "status", "--porcelain", "--untracked-files=no") or ""
     dirty = [line[3:] for line in status.splitlines() if not line[3:].startswith("results/")]
-    return {"commit": head, "subject": _git(repo, "log", "-1", "--format=%s"), "dirty": dirty}
+    changed = (_git(repo, "diff", "--name-only", head, "HEAD", "--", *PIPELINE_PATHS) or "").splitlines()
+    return {"commit": head, "subject": _git(repo, "log", "-1", "--format=%s", head), "dirty": dirty,
+            "changed_since": changed}
 
 
 def machine() -> dict:
@@ -81,7 +90,7 @@ def job_times(benchmarks: Path) -> pd.DataFrame:
 
 
 def write_reference(results, out, configs=(), benchmarks=None, repo=".", command: str | None = None,
-                    wall_time_s: float | None = None) -> list[Path]:
+                    wall_time_s: float | None = None, rev: str = "HEAD") -> list[Path]:
     """Copy ``results``' tables and figures into ``out`` (emptied first: a reference is
     one run's, never a mixture), with ``configs`` and the provenance. Returns the
     files written, relative to ``out``."""
@@ -98,6 +107,7 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
     if out.exists() and any(out.iterdir()) and not (out / PROVENANCE).is_file():
         raise ValueError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
     times = job_times(benchmarks) if benchmarks is not None and Path(benchmarks).is_dir() else None
+    code = commit(repo, rev)
     # everything is read and checked before the old reference is removed
     if out.exists():
         shutil.rmtree(out)
@@ -114,7 +124,7 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
     if times is not None:
         times.to_csv(out / JOB_TIMES, index=False)
         written.append(Path(JOB_TIMES))
-    facts = {**commit(repo), "machine": machine(), "command": command, "wall_time_s": wall_time_s,
+    facts = {**code, "machine": machine(), "command": command, "wall_time_s": wall_time_s,
              "written": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
     (out / PROVENANCE).write_text(provenance_text(facts, written, times, configs))
     return sorted([*written, Path(PROVENANCE)])
@@ -126,10 +136,12 @@ def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> 
         "# Reference results: provenance",
         "",
         "Written by `daqd reference`; the files beside this one are copies of a pipeline run's",
-        "tables and figures. Rerunning the command below on the commit below reproduces them",
-        "(byte-identical on the same machine; see the README on threads and BLAS).",
+        "tables and figures. Rerunning the command below at the commit below reproduces them",
+        "(byte for byte on the same kind of machine: README, \"Speed\").",
         "",
-        f"- commit: `{facts['commit']}`" + (f" ({facts['subject']})" if facts["subject"] else ""),
+        f"- commit of the run: `{facts['commit']}`" + (f" ({facts['subject']})" if facts["subject"] else ""),
+        "- pipeline files changed since, up to the commit holding this reference: "
+        + (", ".join(f"`{d}`" for d in facts["changed_since"]) if facts["changed_since"] else "none"),
         "- uncommitted changes: " + (", ".join(f"`{d}`" for d in facts["dirty"]) if facts["dirty"] else "none"),
         f"- command: `{facts['command']}`" if facts["command"] else "- command: not recorded",
         "- configuration: " + (", ".join(f"`config/{Path(c).name}`" for c in configs) if configs else "not recorded"),
@@ -140,8 +152,8 @@ def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> 
         lines.append(f"- wall time of the command: {_duration(facts['wall_time_s'])}")
     if times is not None and len(times):
         lines += ["", f"Job times (`{JOB_TIMES}`, from Snakemake's benchmark files): {len(times)} jobs, "
-                  f"{_duration(times['seconds'].sum())} in all (jobs ran two at a time where cores allowed).", ""]
-        groups = times.assign(group=times["job"].str.replace(r"_?seed\d+$", "", regex=True))
+                  f"{_duration(times['seconds'].sum())} summed.", ""]
+        groups = times.assign(group=times["job"].str.replace(r"[_/]?seed\d+$", "", regex=True))
         summary = groups.groupby("group")["seconds"].agg(["count", "min", "max"])
         lines += ["| jobs | count | min | max |", "|---|---|---|---|"]
         lines += [f"| `{g}` | {int(r['count'])} | {_duration(r['min'])} | {_duration(r['max'])} |"

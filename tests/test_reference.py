@@ -26,6 +26,8 @@ def fake_results(root):
     bench.mkdir(parents=True)
     for seed, s in ((0, 61.5), (1, 70.25)):
         (bench / f"omni_daqd_seed{seed}.tsv").write_text(f"s\th:m:s\tmax_rss\n{s}\t0:01:01\t500\n")
+    (root / "benchmarks" / "transfer").mkdir()
+    (root / "benchmarks" / "transfer" / "seed0.tsv").write_text("s\th:m:s\n8\t0:00:08\n")
     config = root / "config.yaml"
     config.write_text("seeds: [0, 1]\n")
     return results, root / "benchmarks", config
@@ -52,12 +54,31 @@ def test_copies_tables_and_figures_with_their_provenance(tmp_path):
     assert (out / "table1.csv").read_text() == "algorithm,size\nDA-QD,12\n"
     assert (out / "config" / "config.yaml").read_text() == "seeds: [0, 1, 2]\n"
     text = (out / PROVENANCE).read_text()
-    assert f"commit: `{head}` (the config)" in text
+    assert f"commit of the run: `{head}` (the config)" in text
+    assert "changed since, up to the commit holding this reference: none" in text
     assert "uncommitted changes: `config.yaml`" in text
     assert "`snakemake -c2`" in text and "1 h 02 min" in text
     assert "| `discover/omni_daqd` | 2 | 1 min 02 s | 1 min 10 s |" in text
+    assert "| `transfer` | 1 | 0 min 08 s | 0 min 08 s |" in text
     assert (out / "job_times.csv").read_text().splitlines() == [
-        "job,seconds", "discover/omni_daqd_seed0,61.5", "discover/omni_daqd_seed1,70.25"]
+        "job,seconds", "discover/omni_daqd_seed0,61.5", "discover/omni_daqd_seed1,70.25", "transfer/seed0,8.0"]
+
+
+def test_a_reference_written_after_later_commits_names_what_changed(tmp_path):
+    results, bench, config = fake_results(tmp_path)
+    run_commit = git_repo(tmp_path)
+    (tmp_path / "README.md").write_text("notes\n")
+    config.write_text("seeds: [0, 1, 2]\n")
+    subprocess.run(["git", "-C", str(tmp_path), "add", "README.md", "config.yaml"], check=True)
+    subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q",
+                    "-m", "later"], check=True)
+    out = results / "reference"
+    write_reference(results, out, repo=tmp_path, rev=run_commit[:8])
+    text = (out / PROVENANCE).read_text()
+    assert f"commit of the run: `{run_commit}` (the config)" in text
+    assert "up to the commit holding this reference: `config.yaml`" in text  # README.md is no pipeline file
+    with pytest.raises(ValueError, match="not a commit"):
+        write_reference(results, out, repo=tmp_path, rev="no-such-rev")
 
 
 def test_a_second_reference_replaces_the_first_and_never_copies_itself(tmp_path):
@@ -69,7 +90,7 @@ def test_a_second_reference_replaces_the_first_and_never_copies_itself(tmp_path)
     write_reference(results, out, benchmarks=bench, repo=tmp_path)
     assert not (out / "table1.md").exists()
     assert not (out / "reference").exists()
-    assert "commit: `None`" in (out / PROVENANCE).read_text()  # not a git checkout: said, not guessed
+    assert "commit of the run: `None`" in (out / PROVENANCE).read_text()  # not a git checkout: said, not guessed
 
 
 def test_refuses_a_folder_that_is_not_a_reference_and_leaves_it_alone(tmp_path, capsys):

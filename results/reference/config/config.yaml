@@ -1,0 +1,96 @@
+# daqd workflow: default ("quick") configuration.
+#
+# The defaults scale the paper's *budgets* down, never the algorithm: every hyperparameter
+# left out here takes the paper's value from the typed configs in the daqd package
+# (workflow/presets/paper.yaml holds the paper's budgets). Override with
+#   snakemake -c2 --configfile my.yaml      # merged key by key over this file
+# (not with --config for nested keys: Snakemake parses those as strings).
+# Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
+
+# Budgets are sized for `snakemake -c2 results/table1.csv` in under an hour on a 2-core
+# machine (`daqd bench`: ~10 simulator evaluations/s per worker, ~180 imagined rollouts/s
+# and ~26 training steps/s for the [500, 500] ensemble). Measured for one seed with one core
+# partly busy elsewhere: DA-QD 4.7 min, transfer 1 min, QD (Upp. Baseline) 8.6 min,
+# QD (Equivalent) 0.5 min, 15 min in all; about half of that on two free cores.
+
+# Replications. Every experiment runs once per seed; tables report medians over seeds.
+seeds: [0, 1, 2]
+
+# Simulator processes of a discovery/transfer job = its `threads:` (capped by -c).
+workers: 2
+
+# SimConfig of daqd.hexapod.sim, shared by every stage that runs the simulator.
+sim: {}
+
+# Per-task unstructured archive (l, eps, k). Empty: the package's values, which are the
+# authors' (l = 0.015 for omni, 0.2 for forward; eps 0.1; k 15); the generated schema
+# workflow/schemas/config.schema.yaml lists every key with its default and range.
+tasks:
+  omni:
+    archive: {}
+  forward:
+    archive: {}
+
+# The discovery loop shared by every algorithm (daqd/algorithms.py) and by QD in imagination.
+discovery:
+  init_batch: 100             # random genotypes per initial batch ...
+  init_threshold: 15          # ... while the archive holds <= this many
+  batch_size: 200             # offspring per (imagined) generation
+  iso_sigma: 0.01
+  line_sigma: 0.2
+  min_imagined_additions: 100 # DA-QD: imagined additions before the real evaluations
+  max_imagined_generations: 100  # ... or this many imagined generations (the authors: no cap)
+  aggregate: member0          # imagined descriptor/fitness: member0 (authors) or mean
+
+# DA-QD dynamics model: probabilistic ensemble and its training schedule.
+ensemble:
+  members: 4
+  hidden: [500, 500]
+training:
+  lr: 0.001
+  batch_size: 512
+  max_steps: 2000      # cap on gradient steps per training call (paper 10^5; ~26 steps/s on 2 cores)
+  train_every_iterations: 40
+  train_every_evals: 500
+
+# M-QD direct model (genotype -> descriptor, fitness).
+direct:
+  hidden: 64
+  lr: 0.001
+
+# Fig. 3 (paper V-B): omni task, real evaluations per algorithm.
+sample_efficiency:
+  algorithms: [random, qd, mqd, daqd]
+  budget:
+    random: 10000
+    qd: 20000          # 20 x DA-QD's B, the paper's ratio (10^6 vs 5*10^4); also QD@upper of the navigation experiment
+    mqd: 5000
+    daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+    map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
+  repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
+
+# Table I (paper V-C): the DA-QD omni model reused on the forward task.
+continual:
+  imagined: 5000       # imagined rollouts of QD in imagination
+  few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
+  qd_equivalent: imagined   # budget of QD (Equivalent): `imagined` = the imagined repertoire size, or an integer
+  qd_upper: 5000       # budget of QD (Upp. Baseline) = the imagined rollouts, as in the paper
+
+# Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
+navigation:
+  repertoires: [daqd, qd, qd_upper]   # DA-QD@B, QD@B (snapshot of the long qd run), QD@upper
+  qd_snapshot: null    # B for QD@B in real evaluations; null = sample_efficiency.budget.daqd
+  damages: [none, 1]   # `none` or the index (0-5) of a removed leg; leg 1 = middle right
+  worlds: [sim, reality-gap]
+  trial:               # NavigationConfig of daqd.navigation (sim: the shared `sim` above)
+    max_actions: 100   # RTE's cap; ~0.2 s per action (4 s of skill in pybullet + planning): cheap
+    mcts: {trees: 4, iterations: 5000}   # the paper's planner: 0.06 s per action (daqd bench plan)
+
+# Pictures of skills (`snakemake -c2`, not results/table1.csv): results/figures/skills_omni.gif,
+# the repertoire figure's run replayed in pybullet, and one navigation replay per repertoire.
+render:
+  width: 320
+  height: 240
+  fps: 20
+  camera: follow       # or fixed: a top view of the whole path
+  count: 4             # the best skill, then the skills farthest apart in descriptor space

@@ -7,6 +7,7 @@ from __future__ import annotations
 import shutil
 import time
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -82,4 +83,5 @@ def test_report_opens_and_every_figure_loads(smoke, browser, tmp_path):
     shot = tmp_path / "report.png"
     assert browser.save_screenshot(str(shot))
     with Image.open(shot) as img:
-        assert img.size[0] >= 1000 and len(set(img.convert("L").getdata())) > 10  # not a blank page
+        grey = np.asarray(img.convert("L"))
+        assert img.size[0] >= 1000 and len(np.unique(grey)) > 10  # not a blank page

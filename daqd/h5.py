@@ -299,16 +299,12 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
     return f
 
 
-def file_format(path) -> str:
-    """The daqd format of ``path`` (FormatError if it is not a daqd file)."""
-    with open_check(path) as f:
-        return _decode_attr(f.attrs["format"])
-
-
-def read_file(path, expected: str | tuple[str, ...] | None = None) -> H5Contents:
+def read_file(path, expected: str | tuple[str, ...] | None = None, datasets: bool = True) -> H5Contents:
+    """A daqd file's attributes, config and (unless ``datasets=False``: the header alone)
+    its datasets."""
     with open_check(path, expected) as f:
         attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
-        data = _read_tree(f)
+        data = _read_tree(f) if datasets else {}
     return H5Contents(
         path=Path(path),
         format=attrs["format"],

@@ -163,6 +163,12 @@ def _colour_robot(p, sim) -> None:
 # --- skills ---------------------------------------------------------------------------
 
 
+def frame_steps(config: RenderConfig, sim_config) -> int:
+    """Control steps between frames: the nearest whole number to the asked frame rate
+    (the animation's real rate is 1 / (this * control_dt))."""
+    return max(1, round(1.0 / (config.fps * sim_config.control_dt)))
+
+
 @dataclass(frozen=True)
 class Skill:
     """What the caption and the target mark say about one skill of a run file."""
@@ -186,7 +192,7 @@ def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderCon
     from daqd.tasks import OMNI_HALF_RANGE
 
     sim_config = sim_config or SimConfig()
-    every = max(1, round(1.0 / (config.fps * sim_config.control_dt)))  # control steps per frame
+    every = frame_steps(config, sim_config)
     perturbation = REALITY_GAP if world == "reality-gap" else None
     frames, seg_masks, views = [], [], []
     with HexapodSim(sim_config, removed_legs=damage, perturbation=perturbation) as sim:
@@ -329,7 +335,7 @@ def _gp_predictions(trial, repertoire) -> np.ndarray:
     from daqd.navigation.gp import RepertoireGP, outcome_to_prior
     from daqd.navigation.rte import NavigationConfig
 
-    config = from_dict(NavigationConfig, {k: v for k, v in trial.config.items() if k in NavigationConfig.__dataclass_fields__})
+    config = from_dict(NavigationConfig, trial.config)
     gp = RepertoireGP.from_config(repertoire.descriptors, outcome_to_prior(repertoire.outcome), config.gp)
     measured, skills, outcomes = trial.data["measured_poses"], trial.data["skills"], trial.data["outcomes"]
     if len(repertoire.genotypes) <= (skills.max() if len(skills) else -1):
@@ -421,12 +427,14 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
     from tqdm import tqdm
 
     from daqd import h5
+    from daqd.config import from_dict
     from daqd.hexapod.sim import SimConfig
     from daqd.navigation.rte import parse_damage
 
     check_animation_path(out)
     file_path, _ = h5.parse_spec(path)
-    fmt = h5.file_format(file_path)
+    header = h5.read_file(file_path, datasets=False)
+    fmt = header.format
     if fmt == "daqd.navigation_trial":
         if indices is not None or damage is not None or world != "sim":
             raise ValueError(f"{file_path} is a navigation trial: --index, --damage and --world apply to run files")
@@ -438,8 +446,7 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
     if repertoire is not None:
         raise ValueError("--repertoire goes with a navigation trial file, not with a run file")
     run = h5.read_run(path)
-    sim_config = h5.read_file(file_path, "daqd.run").config.get("sim")
-    sim_config = SimConfig(**sim_config) if sim_config else SimConfig()
+    sim_config = from_dict(SimConfig, header.config.get("sim") or {}, "sim")
     legs = parse_damage(damage)
     if indices is None:
         indices = pick_skills(run.descriptors, run.fitness, config.count)
@@ -452,6 +459,5 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
                       tuple(run.outcome[i, :2]))
         animations.append(skill_frames(skill, sim_config, config, legs, world)[0])
     frames = animations[0] if len(animations) == 1 else sheet(animations)
-    every = max(1, round(1.0 / (config.fps * sim_config.control_dt)))
-    write_animation(frames, out, fps=1.0 / (every * sim_config.control_dt))
+    write_animation(frames, out, fps=1.0 / (frame_steps(config, sim_config) * sim_config.control_dt))
     return {"kind": "skills", "indices": [int(i) for i in indices], "frames": len(frames)}

@@ -289,7 +289,7 @@ class HexapodSim:
         of one episode from the settled snapshot. ``on_substep`` is called after every
         physics substep (the renderer takes its frames there); it must not touch the world."""
         params = controller.validate_params(params, batch=False)[0]
-        self._call(p.restoreState, self._snapshot)
+        self.restore()
         return self._rollout(params, self._settled_pos, on_substep)
 
     def restore(self) -> None:
@@ -323,7 +323,7 @@ class HexapodSim:
 
     def place(self, x: float, y: float, yaw: float):
         """Put the settled robot at world pose (x, y, yaw), joints as settled."""
-        self._call(p.restoreState, self._snapshot)
+        self.restore()
         turn = Rotation.from_euler("z", yaw - heading(self._settled_quat))
         quat = (turn * Rotation.from_quat(self._settled_quat)).as_quat()
         self._call(p.resetBasePositionAndOrientation, self._robot, [x, y, self._settled_pos[2]], quat)

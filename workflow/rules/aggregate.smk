@@ -103,10 +103,7 @@ rule plot_sample_efficiency:
 
 rule plot_repertoire:
     input:
-        run=omni_run(
-            config["sample_efficiency"]["repertoire_figure"]["algorithm"],
-            config["sample_efficiency"]["repertoire_figure"]["seed"],
-        ),
+        run=omni_run(config["sample_efficiency"]["repertoire_figure"]["algorithm"], FIGURE_SEED),
         code=stage_sources("plot"),
     output:
         png=report(

@@ -272,8 +272,7 @@ MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
 def model_based_runs():
     """The omni runs of the model-based algorithms of Fig. 3, the figure's seed first
     (its runs give the arrow panels of the model-accuracy figure)."""
-    first = config["sample_efficiency"]["repertoire_figure"]["seed"]
-    seeds = [first] + [s for s in SEEDS if s != first]
+    seeds = [FIGURE_SEED] + [s for s in SEEDS if s != FIGURE_SEED]
     return [omni_run(a, s) for a in MODEL_BASED for s in seeds]
 
 
@@ -290,7 +289,6 @@ def replay_trial(wildcards):
 def replay_repertoire(wildcards):
     """The run whose repertoire that trial used (its snapshot: repertoire_snapshot)."""
     return omni_run(repertoire_algo(wildcards.repertoire), FIGURE_SEED)
-
 
 
 _check_config()

@@ -42,6 +42,8 @@ rule render_navigation:
         ),
     log:
         "logs/render/navigation_replay_{repertoire}.log",
+    benchmark:
+        "benchmarks/render/navigation_replay_{repertoire}.tsv"
     wildcard_constraints:
         repertoire="|".join(NAV_REPERTOIRES),
     conda:

@@ -33,12 +33,21 @@ def fake_results(root):
     return results, root / "benchmarks", config
 
 
+def git(root, *args) -> str:
+    done = subprocess.run(["git", "-C", str(root), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                          check=True, capture_output=True, text=True)
+    return done.stdout.strip()
+
+
+def commit_all(root, message, *paths) -> str:
+    git(root, "add", *paths)
+    git(root, "commit", "-q", "-m", message)
+    return git(root, "rev-parse", "HEAD")
+
+
 def git_repo(root):
-    for args in (["init", "-q"], ["add", "config.yaml"],
-                 ["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "the config"]):
-        subprocess.run(["git", "-C", str(root), *args], check=True)
-    return subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
-                          capture_output=True, text=True).stdout.strip()
+    git(root, "init", "-q")
+    return commit_all(root, "the config", "config.yaml")
 
 
 def test_copies_tables_and_figures_with_their_provenance(tmp_path):
@@ -69,9 +78,7 @@ def test_a_reference_written_after_later_commits_names_what_changed(tmp_path):
     run_commit = git_repo(tmp_path)
     (tmp_path / "README.md").write_text("notes\n")
     config.write_text("seeds: [0, 1, 2]\n")
-    subprocess.run(["git", "-C", str(tmp_path), "add", "README.md", "config.yaml"], check=True)
-    subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q",
-                    "-m", "later"], check=True)
+    commit_all(tmp_path, "later", "README.md", "config.yaml")
     out = results / "reference"
     write_reference(results, out, repo=tmp_path, rev=run_commit[:8])
     text = (out / PROVENANCE).read_text()

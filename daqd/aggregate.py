@@ -123,6 +123,14 @@ def sample_efficiency_long(runs) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+def _step_values(run: pd.DataFrame, counts: np.ndarray) -> dict:
+    """A run's metrics read as a step function at ``counts``: the archive of its last
+    iteration with at most that many evaluations (an empty one before the first)."""
+    run = run.sort_values("n_evals")
+    idx = np.searchsorted(run.n_evals.to_numpy(), counts, side="right") - 1
+    return {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], EMPTY_ARCHIVE[k]) for k in EFFICIENCY_METRICS}
+
+
 def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
     """Median and quartiles over seeds on a common grid of evaluation counts.
 
@@ -133,12 +141,7 @@ def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
     for algo, group in long.groupby("algorithm", sort=True):
         top = group.groupby("seed").n_evals.max().min()  # the grid stops where every seed still runs
         grid = np.unique(np.linspace(0, top, points + 1).astype(int)[1:])
-        per_seed = []
-        for _, run in group.groupby("seed"):
-            run = run.sort_values("n_evals")
-            idx = np.searchsorted(run.n_evals.to_numpy(), grid, side="right") - 1
-            vals = {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], EMPTY_ARCHIVE[k]) for k in EFFICIENCY_METRICS}
-            per_seed.append(vals)
+        per_seed = [_step_values(run, grid) for _, run in group.groupby("seed")]
         row = {"algorithm": algo, "n_evals": grid, "n_seeds": len(per_seed)}
         for k in EFFICIENCY_METRICS:
             stack = np.stack([v[k] for v in per_seed])
@@ -152,6 +155,47 @@ def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
     return pd.concat(out, ignore_index=True)
 
 
+def _algorithm_order(names) -> list[str]:
+    """The registry's order (the plots' legend order), then any other name sorted."""
+    from daqd.algorithms import ALGORITHMS
+
+    names = set(names)
+    return [a for a in ALGORITHMS if a in names] + sorted(names - set(ALGORITHMS))
+
+
+def _label(algo: str) -> str:
+    from daqd.algorithms import ALGORITHMS
+
+    return ALGORITHMS[algo].label if algo in ALGORITHMS else algo
+
+
+def sample_efficiency_markdown(long: pd.DataFrame) -> str:
+    """Fig. 3 as a table: repertoire size / QD-score (medians over seeds) at every
+    algorithm's budget, for each algorithm that ran that far."""
+    budgets = long.groupby(["algorithm", "seed"]).n_evals.max().groupby("algorithm").min()
+    algos = _algorithm_order(budgets.index)
+    counts = sorted(set(int(b) for b in budgets))
+    lines = ["| real evaluations | " + " | ".join(_label(a) for a in algos) + " |", "|---" * (len(algos) + 1) + "|"]
+    for n in counts:
+        cells = []
+        for algo in algos:
+            if n > budgets[algo]:
+                cells.append("-")
+                continue
+            per_seed = [_step_values(run, np.array([n])) for _, run in long[long.algorithm == algo].groupby("seed")]
+            size = np.median([v["size"][0] for v in per_seed])
+            qd = np.median([v["qd_score"][0] for v in per_seed])
+            cells.append(f"{size:.0f} / {qd:.1f}")
+        lines.append(f"| {n:,} | " + " | ".join(cells) + " |")
+    seeds = long.groupby("algorithm").seed.nunique()
+    note = ("\nRepertoire size / QD-score: medians over seeds "
+            f"({', '.join(f'{_label(a)} {seeds[a]}' for a in algos)}) of each run read as a step function "
+            "(the archive of its last iteration within that many evaluations), at every algorithm's budget; "
+            "'-': beyond that algorithm's budget. Curves and quartiles: sample_efficiency.csv; "
+            "every run's final archive and its file: sample_efficiency_final.csv.\n")
+    return "\n".join(lines) + "\n" + note
+
+
 def write_sample_efficiency(runs, out) -> pd.DataFrame:
     out = Path(out)
     long = sample_efficiency_long(runs)
@@ -161,6 +205,7 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
     # each run's last row, listed by algorithm then seed (not in the order Snakemake passed the runs)
     final = long.sort_values(["algorithm", "seed", "n_evals"], kind="stable").groupby(["algorithm", "seed"]).tail(1)
     final.to_csv(out.with_name(out.stem + "_final.csv"), index=False)
+    out.with_suffix(".md").write_text(sample_efficiency_markdown(long))
     return table
 
 
@@ -229,11 +274,37 @@ def sample_efficiency_ratio(long: pd.DataFrame, reference: str = RATIO_REFERENCE
     return pd.concat([table, pd.DataFrame(medians)], ignore_index=True)
 
 
+RATIO_METRIC_LABELS = {"qd_score": "QD-score", "size": "repertoire size"}
+
+
+def ratio_markdown(table: pd.DataFrame) -> str:
+    """The ratio per model-based algorithm and metric: every seed, and the median."""
+    lines = ["| algorithm | metric | B | seeds | ratio per seed | median ratio | QD's run |",
+             "|---|---|---|---|---|---|---|"]
+    for algo in _algorithm_order(table.algorithm if not table.empty else []):
+        for metric in RATIO_METRICS:
+            rows = table[(table.algorithm == algo) & (table.metric == metric)]
+            if rows.empty:
+                continue
+            seeds = rows[rows.seed != "median"].sort_values("seed", key=lambda s: s.astype(int))
+            median = rows[rows.seed == "median"].iloc[0]
+            per_seed = ", ".join(f"{r.ratio_text} ({r.seed})" for r in seeds.itertuples())
+            lines.append(f"| {_label(algo)} | {RATIO_METRIC_LABELS[metric]} | {int(median.budget):,} | {len(seeds)} "
+                         f"| {per_seed} | **{median.ratio_text}** | {int(median.reference_budget):,} |")
+    note = (f"\nRatio: the real evaluations {RATIO_REFERENCE.upper()} of the same seed needs to reach the run's final "
+            "value, divided by the run's budget B (seed in brackets; \"> R/B\": not reached within QD's R "
+            "evaluations). QD's curve has a point per iteration, so the ratio moves in steps of QD's batch / B. "
+            f"The paper: about {PAPER_RATIO['ratio']} at B = {PAPER_RATIO['budget']:,} (Lim et al. 2022). "
+            "Targets and run files: sample_efficiency_ratio.csv.\n")
+    return "\n".join(lines) + "\n" + note
+
+
 def write_sample_efficiency_ratio(runs, out) -> pd.DataFrame:
     table = sample_efficiency_ratio(sample_efficiency_long(runs))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(out, index=False)
+    out.with_suffix(".md").write_text(ratio_markdown(table))
     return table
 
 
@@ -243,6 +314,47 @@ def write_sample_efficiency_ratio(runs, out) -> pd.DataFrame:
 # physical leg-post contacts, which fail a trial only with failure_on: contact
 NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "termination", "actions", "collisions",
                       "contacts", "final_distance", "repertoire_size", "source"]
+
+
+#: Fig. 5's repertoires (the workflow's names) and how the paper names them
+REPERTOIRE_LABELS = {"daqd": "DA-QD@B", "qd": "QD@B", "qd_upper": "QD@upper"}
+
+
+def scenarios(df: pd.DataFrame) -> tuple[list[str], list[str], list[str]]:
+    """Fig. 5's order: damages ("none" first), worlds ("sim" first), repertoires."""
+    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
+    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
+    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    return damages, worlds, reps
+
+
+def navigation_markdown(df: pd.DataFrame) -> str:
+    """Fig. 5 as a table: actions to the goal per scenario and repertoire, the median
+    over successful trials with every seed's count in brackets ("fail": the trial
+    ended without reaching the goal)."""
+    damages, worlds, reps = scenarios(df)
+    lines = ["| damage | world | " + " | ".join(REPERTOIRE_LABELS[r] for r in reps) + " |", "|---" * (len(reps) + 2) + "|"]
+    for damage in damages:
+        for world in worlds:
+            cells = []
+            for rep in reps:
+                t = df[(df.damage.astype(str) == damage) & (df.world == world) & (df.repertoire == rep)]
+                t = t.sort_values("seed")
+                ok = t[t.success.astype(bool)]
+                median = f"{np.median(ok.actions):g}" if len(ok) else "fail"
+                each = ", ".join(f"{a}" if s else f"fail ({r})" for a, s, r in zip(t.actions, t.success.astype(bool), t.termination))
+                cells.append(f"{median} ({each})" if len(t) else "-")
+            legs = "none" if damage == "none" else f"leg{'s' if ',' in damage else ''} {damage} removed"
+            lines.append(f"| {legs} | {world} | " + " | ".join(cells) + " |")
+    seeds = ", ".join(str(s) for s in sorted(df.seed.unique()))
+    sizes = "; ".join(f"{REPERTOIRE_LABELS[r]} {df[df.repertoire == r].repertoire_size.min()}-"
+                      f"{df[df.repertoire == r].repertoire_size.max()}" for r in reps)
+    note = (f"\nActions to the goal: median over the trials that reached it, then every trial in seed order "
+            f"(seeds {seeds}); \"fail (why)\": ended by the action cap, a collision or leaving the map. "
+            f"{int(df.success.astype(bool).sum())} of {len(df)} trials reached the goal; "
+            f"{int((df.contacts > 0).sum())} touched a post ({int(df.contacts.sum())} actions with a contact). "
+            f"Repertoire sizes: {sizes}. Every trial and its file: navigation.csv.\n")
+    return "\n".join(lines) + "\n" + note
 
 
 def navigation(trials) -> pd.DataFrame:
@@ -259,4 +371,5 @@ def write_navigation(trials, out) -> pd.DataFrame:
     df = navigation(trials)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out, index=False)
+    out.with_suffix(".md").write_text(navigation_markdown(df))
     return df

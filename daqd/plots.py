@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from daqd.aggregate import REPERTOIRE_LABELS, scenarios  # noqa: E402
 from daqd.algorithms import ALGORITHMS  # noqa: E402
 
 LABELS = {name: a.label for name, a in ALGORITHMS.items()}
@@ -86,7 +87,6 @@ def repertoire(run_path, out):
     return _save(fig, out)
 
 
-REPERTOIRE_LABELS = {"daqd": "DA-QD@B", "qd": "QD@B", "qd_upper": "QD@upper"}
 REPERTOIRE_COLOURS = {"daqd": COLOURS["daqd"], "qd": COLOURS["qd"], "qd_upper": "tab:green"}
 
 
@@ -94,9 +94,7 @@ def _scenario_panels(df: pd.DataFrame, panel_size: tuple[float, float]):
     """Fig. 5's layout: one panel per damage (rows, "none" first) x world
     (columns, "sim" first). Returns the figure, the repertoires present (in
     label order) and (ax, damage, world, that panel's trials) per panel."""
-    damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
-    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
-    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    damages, worlds, reps = scenarios(df)
     fig, axes = plt.subplots(len(damages), len(worlds), figsize=(panel_size[0] * len(worlds), panel_size[1] * len(damages)),
                              squeeze=False, layout="constrained")
     panels = [

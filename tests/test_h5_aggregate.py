@@ -208,3 +208,61 @@ def test_per_training_call_summary_on_known_records():
     assert first["fitness_error_median"] == 0.5 and first["true_positive_rate"] == 0.5
     assert first["disagreement_error_rho"] == pytest.approx(1.0)
     assert second["disagreement_error_rho"] is None  # two records: undefined
+
+
+def test_sample_efficiency_markdown_reads_every_budget(tmp_path):
+    from daqd.aggregate import write_sample_efficiency
+
+    specs = [("qd", s, 900) for s in range(3)] + [("daqd", s, 500) for s in range(3)]
+    paths = [write_run(tmp_path / f"{a}/seed{s}/run.h5", small_run(s, b, algo=a), {}) for a, s, b in specs]
+    write_sample_efficiency(paths, tmp_path / "se.csv")
+    md = (tmp_path / "se.md").read_text().splitlines()
+    assert md[0] == "| real evaluations | QD | DA-QD |"
+    rows = {line.split(" | ")[0]: line.split(" | ")[1:] for line in md[2:4]}
+    assert set(rows) == {"| 500", "| 900"}
+    long = sample_efficiency_long(paths)
+    qd900 = long[(long.algorithm == "qd") & (long.n_evals == 900)]
+    assert rows["| 900"][0] == f"{qd900['size'].median():.0f} / {qd900.qd_score.median():.1f}"
+    assert rows["| 900"][1] == "- |"  # DA-QD stopped at 500
+    # QD at 500 is the archive of its last iteration within 500 evaluations, seed by seed
+    at500 = long[(long.algorithm == "qd") & (long.n_evals <= 500)].sort_values("n_evals").groupby("seed").tail(1)
+    assert rows["| 500"][0] == f"{at500['size'].median():.0f} / {at500.qd_score.median():.1f}"
+
+
+def test_ratio_markdown_names_every_seed_and_the_bound():
+    from daqd.aggregate import ratio_markdown, sample_efficiency_ratio
+
+    def curve(algo, seed, n, qd, size):
+        return pd.DataFrame({"algorithm": algo, "seed": seed, "n_evals": n, "qd_score": qd, "size": size,
+                             "source": f"{algo}{seed}.h5"})
+
+    long = pd.concat([
+        curve("qd", 0, [100, 1000, 2000, 3000], [1.0, 5.0, 9.0, 12.0], [1, 5, 9, 12]),
+        curve("qd", 1, [100, 1000, 2000], [1.0, 4.0, 6.0], [1, 4, 6]),
+        curve("daqd", 0, [100, 1000], [1.0, 9.0], [1, 12]),
+        curve("daqd", 1, [100, 1000], [1.0, 8.0], [1, 4]),
+    ])
+    md = ratio_markdown(sample_efficiency_ratio(long)).splitlines()
+    assert md[2] == "| DA-QD | QD-score | 1,000 | 2 | 2.00 (0), > 2.00 (1) | **> 2.00** | 2,000 |"
+    assert md[3] == "| DA-QD | repertoire size | 1,000 | 2 | 3.00 (0), 1.00 (1) | **2.00** | 2,000 |"
+    assert len(ratio_markdown(pd.DataFrame()).splitlines()) == 4  # header, rule, blank, note
+
+
+def test_navigation_markdown_medians_successes_and_names_failures():
+    from daqd.aggregate import NAVIGATION_COLUMNS, navigation_markdown
+
+    rows = []
+    for damage, base in (("none", 10), ("1", 40)):
+        for seed in range(3):
+            for rep, extra in (("daqd", 0), ("qd", 5)):
+                ok = not (damage == "1" and rep == "qd" and seed == 1)
+                rows.append({"repertoire": rep, "damage": damage, "world": "sim", "seed": seed, "success": ok,
+                             "termination": "goal" if ok else "cap", "actions": base + extra + seed if ok else 100,
+                             "collisions": 0, "contacts": seed, "final_distance": 0.0, "repertoire_size": 50 + seed,
+                             "source": f"t{seed}.h5"})
+    md = navigation_markdown(pd.DataFrame(rows, columns=NAVIGATION_COLUMNS)).splitlines()
+    assert md[0] == "| damage | world | DA-QD@B | QD@B |"
+    assert md[2] == "| none | sim | 11 (10, 11, 12) | 16 (15, 16, 17) |"
+    # the failed seed is named, and the median is over the two that reached the goal
+    assert md[3] == "| leg 1 removed | sim | 41 (40, 41, 42) | 46 (45, fail (cap), 47) |"
+    assert "11 of 12 trials reached the goal" in md[-1] and "8 touched a post" in md[-1]

@@ -35,6 +35,8 @@ rule sample_efficiency:
         code=stage_sources("aggregate"),
     output:
         csv="results/sample_efficiency.csv",
+        md="results/sample_efficiency.md",
+        final="results/sample_efficiency_final.csv",
     log:
         "logs/aggregate/sample_efficiency.log",
     localrule: True
@@ -54,6 +56,7 @@ rule sample_efficiency_ratio:
         code=stage_sources("aggregate"),
     output:
         csv="results/sample_efficiency_ratio.csv",
+        md="results/sample_efficiency_ratio.md",
     log:
         "logs/aggregate/sample_efficiency_ratio.log",
     localrule: True
@@ -71,6 +74,7 @@ rule navigation_table:
         code=stage_sources("aggregate"),
     output:
         csv="results/navigation.csv",
+        md="results/navigation.md",
     log:
         "logs/aggregate/navigation.log",
     localrule: True

@@ -156,8 +156,9 @@ STAGE_SOURCES = {
     "navigate": CORE + SIMULATION + ("qd", "navigation"),
     "aggregate": CORE + ("aggregate.py", "algorithms.py"),
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
-    "plot": CORE + ("plots.py", "algorithms.py"),  # labels and colours
-    "plot_paths": CORE + ("plots.py", "algorithms.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
+    # labels and colours (algorithms.py), Fig. 5's repertoire names and order (aggregate.py)
+    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py"),
+    "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
     "render": CORE + SIMULATION + ("render.py", "navigation"),  # replays skills, the GP and the maze
 }
 # not run by any rule: cli.py only parses arguments (listing it would rerun every stage

@@ -27,7 +27,7 @@ slurm-status-command: squeue
 slurm-init-seconds-before-status-checks: 10
 
 # runtime in minutes, doubled for the retry; sized for the default config on 2 cores
-# (README "Speed": the longest job, random 10,000 evaluations, 13.5 min)
+# (README "Speed": the longest job, QD's 20,000 omni evaluations, 25-45 min on 2 cores)
 set-resources:
   discover:
     runtime: "60 * attempt"

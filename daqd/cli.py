@@ -302,14 +302,15 @@ def cmd_aggregate(args):
 
     if args.table == "table1":
         print(aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out).to_string(index=False))
-    elif args.table == "sample-efficiency":
-        aggregate.write_sample_efficiency(args.runs, args.out)
-    elif args.table == "sample-efficiency-ratio":
-        table = aggregate.write_sample_efficiency_ratio(args.runs, args.out)
-        if not table.empty:
-            print(table[table.seed == "median"][["algorithm", "metric", "budget", "ratio_text"]].to_string(index=False))
     else:
-        aggregate.write_navigation(args.trials, args.out)
+        if args.table == "sample-efficiency":
+            aggregate.write_sample_efficiency(args.runs, args.out)
+        elif args.table == "sample-efficiency-ratio":
+            aggregate.write_sample_efficiency_ratio(args.runs, args.out)
+        else:
+            aggregate.write_navigation(args.trials, args.out)
+        # the Markdown summary written beside the CSV: what the README quotes
+        print(Path(args.out).with_suffix(".md").read_text())
     print(args.out)
 
 
@@ -321,15 +322,17 @@ def _add_aggregate(sub):
     a.add_argument("--qd-equivalent", nargs="+", required=True, metavar="RUN.h5")
     a.add_argument("--qd-upper", nargs="+", required=True, metavar="RUN.h5")
     a.add_argument("--out", required=True)
-    a = t.add_parser("sample-efficiency", help="Fig. 3 curves: median and quartiles over seeds per algorithm")
+    a = t.add_parser("sample-efficiency", help="Fig. 3 curves: median and quartiles over seeds per algorithm "
+                     "(also writes _final.csv, and .md: size / QD-score at every algorithm's budget)")
     a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5")
     a.add_argument("--out", required=True)
     a = t.add_parser("sample-efficiency-ratio",
-                     help="for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, / its budget")
+                     help="for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, / its budget "
+                     "(also writes .md)")
     a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
                    help="the model-based runs and the QD runs of the same seeds")
     a.add_argument("--out", required=True)
-    a = t.add_parser("navigation", help="one row per navigation trial")
+    a = t.add_parser("navigation", help="one row per navigation trial (also writes .md: Fig. 5 as a table)")
     a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
     a.add_argument("--out", required=True)
     p.set_defaults(func=cmd_aggregate)

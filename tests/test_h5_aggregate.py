@@ -266,3 +266,13 @@ def test_navigation_markdown_medians_successes_and_names_failures():
     # the failed seed is named, and the median is over the two that reached the goal
     assert md[3] == "| leg 1 removed | sim | 41 (40, 41, 42) | 46 (45, fail (cap), 47) |"
     assert "11 of 12 trials reached the goal" in md[-1] and "8 touched a post" in md[-1]
+
+
+def test_aggregate_command_prints_the_markdown_it_wrote(tmp_path, capsys):
+    from daqd.cli import main
+
+    paths = [write_run(tmp_path / f"{a}.h5", small_run(0, 900, algo=a), {}) for a in ("qd", "daqd")]
+    out = tmp_path / "tables/ratio.csv"
+    assert main(["aggregate", "sample-efficiency-ratio", "--runs", *map(str, paths), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert (tmp_path / "tables/ratio.md").read_text() in printed and "| DA-QD | QD-score | 900 |" in printed

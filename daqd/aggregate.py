@@ -77,10 +77,14 @@ def _cell(v, col: str) -> str:
     return f"{v:.3f}"
 
 
+TABLE1_HEADERS = {"evaluations": "evaluations", "best_return": "best return (m)", "mean_return": "mean return (m)",
+                  "repertoire_size": "repertoire size"}
+
+
 def table1_markdown(table: pd.DataFrame) -> str:
     head = ["Algorithm"]
     for c in TABLE1_VALUES:
-        head += [f"{c}", "paper"]
+        head += [TABLE1_HEADERS[c], "paper"]
     lines = ["| " + " | ".join(head) + " | seeds |", "|" + "---|" * (len(head) + 1)]
     for _, r in table.iterrows():
         cells = [r.algorithm]

@@ -4,6 +4,7 @@ reference folder that Snakemake must never take for its outputs."""
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -146,3 +147,15 @@ def test_a_committed_reference_is_not_taken_for_outputs(tmp_path):
     for name in ("table1.csv", "table1.md", "sample_efficiency_ratio.csv", "figures/model_accuracy.png"):
         (ref / name).write_text("reference\n")
     assert dry_run(wf) == expected_jobs(merged_config())
+
+
+def test_readme_quotes_the_committed_reference_tables():
+    """The README's results are the reference's Markdown tables, copied line for line:
+    a regenerated reference that the README does not show fails here."""
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8").splitlines()
+    tables = sorted(p for p in (root / "results/reference").glob("*.md") if p.name != "PROVENANCE.md")
+    assert tables, "results/reference/ holds no Markdown table"
+    missing = [f"{p.name}: {line}" for p in tables for line in p.read_text(encoding="utf-8").splitlines()
+               if line.startswith("|") and line not in readme]
+    assert not missing, "README.md does not show these reference rows:\n" + "\n".join(missing)

@@ -454,13 +454,22 @@ def _add_render(sub):
 
 
 def cmd_reference(args):
-    from daqd.reference import write_reference
+    from daqd.reference import artefacts, quote_tables, quoted_tables, write_reference
 
+    if args.readme:
+        # checked before the reference is replaced: a README it cannot fill stops the command
+        text = Path(args.readme).read_text(encoding="utf-8")
+        names = {p.as_posix() for p in artefacts(Path(args.results), Path(args.folder))}
+        missing = [n for n in quoted_tables(text) if n not in names]
+        if missing:
+            raise ValueError(f"{args.readme} quotes {', '.join(missing)}, which {args.results} does not hold")
     written = write_reference(
         args.results, args.folder, configs=args.config, benchmarks=args.benchmarks,
         command=args.command_line, wall_time_s=args.wall_time, rev=args.commit,
     )
     print(f"{args.folder}: {len(written)} files")
+    if args.readme:
+        print(f"{args.readme}: filled {', '.join(quote_tables(args.readme, args.folder)) or 'no marked table'}")
 
 
 def _add_reference(sub):
@@ -483,6 +492,9 @@ def _add_reference(sub):
     p.add_argument("--commit", default="HEAD", metavar="REV",
                    help="the commit the run was made at, if later commits came since (default HEAD); "
                         "pipeline files changed between it and HEAD are named")
+    p.add_argument("--readme", metavar="FILE",
+                   help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
+                        "and '<!-- end reference table -->' (checked before anything is written)")
     p.set_defaults(func=cmd_reference)
 
 

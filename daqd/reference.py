@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import shutil
 import subprocess
 from datetime import datetime, timezone
@@ -160,6 +161,46 @@ def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> 
                   for g, r in summary.iterrows()]
     lines += ["", "Files:", ""] + [f"- `{Path(f).as_posix()}`" for f in files]
     return "\n".join(lines) + "\n"
+
+
+# --- the README's copies of the reference tables ------------------------------------
+
+#: a README block that holds a copy of a reference table: the table lines of NAME.md
+BLOCK = re.compile(r"(?P<open>^<!-- reference table: (?P<name>[\w./-]+\.md) -->\n)(?P<body>.*?)"
+                   r"(?P<close>^<!-- end reference table -->$)", re.S | re.M)
+OPENER = re.compile(r"^<!-- reference table:", re.M)
+
+
+def quoted_tables(text: str) -> list[str]:
+    """The reference tables a README quotes (the names in its marked blocks); a marker
+    without its end is an error."""
+    names = [m.group("name") for m in BLOCK.finditer(text)]
+    if len(names) != len(OPENER.findall(text)):
+        raise ValueError("a '<!-- reference table: NAME.md -->' marker has no '<!-- end reference table -->' after it")
+    return names
+
+
+def table_lines(markdown: str) -> str:
+    """The Markdown table of a generated file, without the note under it."""
+    return "".join(line + "\n" for line in markdown.splitlines() if line.startswith("|"))
+
+
+def quote_tables(readme, reference) -> list[str]:
+    """Replace every marked block of ``readme`` with the table of the reference file it
+    names; the README is rewritten only if every named file exists, and atomically.
+    Returns the names filled."""
+    readme, reference = Path(readme), Path(reference)
+    text = readme.read_text(encoding="utf-8")
+    names = quoted_tables(text)
+    missing = [n for n in names if not (reference / n).is_file()]
+    if missing:
+        raise ValueError(f"{readme} quotes {', '.join(missing)}, which {reference} does not hold")
+    filled = BLOCK.sub(lambda m: m.group("open") + table_lines((reference / m.group("name")).read_text(encoding="utf-8"))
+                       + m.group("close"), text)
+    tmp = readme.with_name(readme.name + ".tmp")
+    tmp.write_text(filled, encoding="utf-8")
+    os.replace(tmp, readme)
+    return names
 
 
 def _duration(seconds: float) -> str:

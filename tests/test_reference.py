@@ -159,3 +159,57 @@ def test_readme_quotes_the_committed_reference_tables():
     missing = [f"{p.name}: {line}" for p in tables for line in p.read_text(encoding="utf-8").splitlines()
                if line.startswith("|") and line not in readme]
     assert not missing, "README.md does not show these reference rows:\n" + "\n".join(missing)
+    from daqd.reference import quoted_tables
+
+    quoted = quoted_tables("\n".join(readme) + "\n")
+    assert quoted and set(quoted) <= {p.name for p in tables}
+
+
+README = """# A project
+
+Prose stays.
+
+<!-- reference table: table1.md -->
+| old | table |
+<!-- end reference table -->
+
+More prose.
+"""
+
+
+def test_readme_blocks_are_filled_from_the_reference(tmp_path):
+    from daqd.reference import quote_tables
+
+    ref = tmp_path / "reference"
+    ref.mkdir()
+    (ref / "table1.md").write_text("| a | b |\n|---|---|\n| 1 | 2 |\n\nThe note under the table.\n")
+    readme = tmp_path / "README.md"
+    readme.write_text(README)
+    assert quote_tables(readme, ref) == ["table1.md"]
+    filled = readme.read_text()
+    assert filled == README.replace("| old | table |\n", "| a | b |\n|---|---|\n| 1 | 2 |\n")
+    assert quote_tables(readme, ref) == ["table1.md"] and readme.read_text() == filled  # idempotent
+
+    readme.write_text(README.replace("table1.md", "navigation.md"))
+    with pytest.raises(ValueError, match="quotes navigation.md, which .* does not hold"):
+        quote_tables(readme, ref)
+    assert readme.read_text() == README.replace("table1.md", "navigation.md")  # untouched
+    readme.write_text(README.replace("<!-- end reference table -->\n", ""))
+    with pytest.raises(ValueError, match="has no '<!-- end reference table -->'"):
+        quote_tables(readme, ref)
+
+
+def test_reference_command_fills_the_readme_or_writes_nothing(tmp_path, capsys):
+    results, bench, config = fake_results(tmp_path)
+    out = tmp_path / "ref"
+    readme = tmp_path / "README.md"
+    readme.write_text(README.replace("table1.md", "navigation.md"))
+    args = ["reference", "--results", str(results), "--out", str(out), "--benchmarks", str(bench),
+            "--readme", str(readme)]
+    assert main(args) == 2
+    assert "quotes navigation.md" in capsys.readouterr().err and not out.exists()
+    readme.write_text(README)
+    assert main(args) == 0
+    assert "filled table1.md" in capsys.readouterr().out
+    assert "<!-- reference table: table1.md -->\n| algorithm | size |\n<!-- end" in readme.read_text()
+    assert (out / PROVENANCE).is_file()

@@ -66,10 +66,15 @@ def _build_run(rng, budget: int):
     x, y = torch.randn(1024, 66), torch.randn(1024, 48)
     train_step(sur.model, sur.optimizer, x, y, torch.arange(1024), 32, rng)
     while len(run.archive) < ARCHIVE_SIZE:
-        n = 200
-        run.archive.add(rng.random((n, 36)), rng.random((n, 2)), rng.uniform(-np.pi, 0, n),
-                        extra={"outcome": rng.normal(size=(n, 3)), "disagreement": rng.random((n, 1))})
+        _add_random_skills(run, rng, rng.random((200, 36)))
     return run
+
+
+def _add_random_skills(run, rng, genotypes) -> None:
+    """Offer the archive these genotypes with random descriptors, fitness and extras."""
+    n = len(genotypes)
+    run.archive.add(genotypes, rng.random((n, 2)), rng.uniform(-np.pi, 0, n),
+                    extra={"outcome": rng.normal(size=(n, 3)), "disagreement": rng.random((n, 1))})
 
 
 def _account(run, rng, n: int) -> None:
@@ -138,8 +143,7 @@ def run(episodes: int = EPISODES, new_evals: int = NEW_EVALS, directory=None, se
         for n in (200, 200, new_evals - 400) if new_evals > 400 else (new_evals,):
             g, traj = _episodes(rng, n)
             sur.observe(g, traj)
-            run_.archive.add(g, rng.random((n, 2)), rng.uniform(-np.pi, 0, n),
-                             extra={"outcome": rng.normal(size=(n, 3)), "disagreement": rng.random((n, 1))})
+            _add_random_skills(run_, rng, g)
             _account(run_, rng, n)
         ckpt.save(run_, model_snapshots)
         saved = dict(ckpt.last_save)

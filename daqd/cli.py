@@ -297,18 +297,20 @@ def _add_navigate(sub):
 # --- aggregate / plot -------------------------------------------------------------
 
 
+#: table -> (writer in daqd.aggregate, the option naming its inputs); Table I apart
+TABLES = {"sample-efficiency": ("write_sample_efficiency", "runs"),
+          "sample-efficiency-ratio": ("write_sample_efficiency_ratio", "runs"),
+          "navigation": ("write_navigation", "trials")}
+
+
 def cmd_aggregate(args):
     from daqd import aggregate
 
     if args.table == "table1":
         print(aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out).to_string(index=False))
     else:
-        if args.table == "sample-efficiency":
-            aggregate.write_sample_efficiency(args.runs, args.out)
-        elif args.table == "sample-efficiency-ratio":
-            aggregate.write_sample_efficiency_ratio(args.runs, args.out)
-        else:
-            aggregate.write_navigation(args.trials, args.out)
+        writer, inputs = TABLES[args.table]
+        getattr(aggregate, writer)(getattr(args, inputs), args.out)
         # the Markdown summary written beside the CSV: what the README quotes
         print(Path(args.out).with_suffix(".md").read_text())
     print(args.out)
@@ -338,19 +340,17 @@ def _add_aggregate(sub):
     p.set_defaults(func=cmd_aggregate)
 
 
+#: figure -> (function in daqd.plots, the option naming its input)
+FIGURES = {"sample-efficiency": ("sample_efficiency", "csv"), "repertoire": ("repertoire", "run"),
+           "navigation": ("navigation", "csv"), "model-accuracy": ("model_accuracy", "runs"),
+           "navigation-paths": ("navigation_paths", "csv")}
+
+
 def cmd_plot(args):
     from daqd import plots
 
-    if args.figure == "sample-efficiency":
-        plots.sample_efficiency(args.csv, args.out)
-    elif args.figure == "repertoire":
-        plots.repertoire(args.run, args.out)
-    elif args.figure == "navigation":
-        plots.navigation(args.csv, args.out)
-    elif args.figure == "model-accuracy":
-        plots.model_accuracy(args.runs, args.out)
-    else:
-        plots.navigation_paths(args.csv, args.out)
+    draw, source = FIGURES[args.figure]
+    getattr(plots, draw)(getattr(args, source), args.out)
     print(args.out)
 
 

@@ -138,23 +138,28 @@ def test_final_rows_are_listed_by_algorithm_then_seed(tmp_path):
     assert list(final.n_evals) == [500, 400, 300, 300, 500]
 
 
-def test_sample_efficiency_ratio_reads_the_reference_curve():
-    from daqd.aggregate import evals_to_reach, sample_efficiency_ratio
+def curve(algo, seed, n, qd, size):
+    return pd.DataFrame({"algorithm": algo, "seed": seed, "n_evals": n, "qd_score": qd, "size": size,
+                         "source": f"{algo}{seed}.h5"})
 
-    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 2.0) == 300
-    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 3.5) is None
 
-    def curve(algo, seed, n, qd, size):
-        return pd.DataFrame({"algorithm": algo, "seed": seed, "n_evals": n, "qd_score": qd, "size": size,
-                             "source": f"{algo}{seed}.h5"})
-
-    long = pd.concat([
+def ratio_curves() -> pd.DataFrame:
+    return pd.concat([
         curve("qd", 0, [100, 1000, 2000, 3000], [1.0, 5.0, 9.0, 12.0], [1, 5, 9, 12]),
         curve("qd", 1, [100, 1000, 2000], [1.0, 4.0, 6.0], [1, 4, 6]),
         curve("daqd", 0, [100, 1000], [1.0, 9.0], [1, 12]),   # QD needs 2000 and 3000
         curve("daqd", 1, [100, 1000], [1.0, 8.0], [1, 4]),    # QD never reaches 8; size at 1000
         curve("random", 0, [100], [0.5], [1]),                 # not model-based: no row
     ])
+
+
+def test_sample_efficiency_ratio_reads_the_reference_curve():
+    from daqd.aggregate import evals_to_reach, sample_efficiency_ratio
+
+    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 2.0) == 300
+    assert evals_to_reach([100, 300, 500], [1.0, 2.0, 3.0], 3.5) is None
+
+    long = ratio_curves()
     t = sample_efficiency_ratio(long)
     row = t.set_index(["algorithm", "seed", "metric"])
     assert row.loc[("daqd", "0", "qd_score"), "ratio"] == 2.0
@@ -232,17 +237,7 @@ def test_sample_efficiency_markdown_reads_every_budget(tmp_path):
 def test_ratio_markdown_names_every_seed_and_the_bound():
     from daqd.aggregate import ratio_markdown, sample_efficiency_ratio
 
-    def curve(algo, seed, n, qd, size):
-        return pd.DataFrame({"algorithm": algo, "seed": seed, "n_evals": n, "qd_score": qd, "size": size,
-                             "source": f"{algo}{seed}.h5"})
-
-    long = pd.concat([
-        curve("qd", 0, [100, 1000, 2000, 3000], [1.0, 5.0, 9.0, 12.0], [1, 5, 9, 12]),
-        curve("qd", 1, [100, 1000, 2000], [1.0, 4.0, 6.0], [1, 4, 6]),
-        curve("daqd", 0, [100, 1000], [1.0, 9.0], [1, 12]),
-        curve("daqd", 1, [100, 1000], [1.0, 8.0], [1, 4]),
-    ])
-    md = ratio_markdown(sample_efficiency_ratio(long)).splitlines()
+    md = ratio_markdown(sample_efficiency_ratio(ratio_curves())).splitlines()
     assert md[2] == "| DA-QD | QD-score | 1,000 | 2 | 2.00 (0), > 2.00 (1) | **> 2.00** | 2,000 |"
     assert md[3] == "| DA-QD | repertoire size | 1,000 | 2 | 3.00 (0), 1.00 (1) | **2.00** | 2,000 |"
     assert len(ratio_markdown(pd.DataFrame()).splitlines()) == 4  # header, rule, blank, note

@@ -180,16 +180,13 @@ def sample_efficiency_markdown(long: pd.DataFrame) -> str:
     algos = _algorithm_order(budgets.index)
     counts = sorted(set(int(b) for b in budgets))
     lines = ["| real evaluations | " + " | ".join(_label(a) for a in algos) + " |", "|---" * (len(algos) + 1) + "|"]
-    for n in counts:
-        cells = []
-        for algo in algos:
-            if n > budgets[algo]:
-                cells.append("-")
-                continue
-            per_seed = [_step_values(run, np.array([n])) for _, run in long[long.algorithm == algo].groupby("seed")]
-            size = np.median([v["size"][0] for v in per_seed])
-            qd = np.median([v["qd_score"][0] for v in per_seed])
-            cells.append(f"{size:.0f} / {qd:.1f}")
+    # per algorithm, the medians over seeds at every count (each seed's curve read once)
+    medians = {}
+    for algo in algos:
+        per_seed = [_step_values(run, np.array(counts)) for _, run in long[long.algorithm == algo].groupby("seed")]
+        medians[algo] = {k: np.median([v[k] for v in per_seed], axis=0) for k in ("size", "qd_score")}
+    for i, n in enumerate(counts):
+        cells = ["-" if n > budgets[a] else f"{medians[a]['size'][i]:.0f} / {medians[a]['qd_score'][i]:.1f}" for a in algos]
         lines.append(f"| {n:,} | " + " | ".join(cells) + " |")
     seeds = long.groupby("algorithm").seed.nunique()
     note = ("\nRepertoire size / QD-score: medians over seeds "
@@ -344,9 +341,9 @@ def navigation_markdown(df: pd.DataFrame) -> str:
             for rep in reps:
                 t = df[(df.damage.astype(str) == damage) & (df.world == world) & (df.repertoire == rep)]
                 t = t.sort_values("seed")
-                ok = t[t.success.astype(bool)]
-                median = f"{np.median(ok.actions):g}" if len(ok) else "fail"
-                each = ", ".join(f"{a}" if s else f"fail ({r})" for a, s, r in zip(t.actions, t.success.astype(bool), t.termination))
+                reached = t.success.astype(bool)
+                median = f"{np.median(t.actions[reached]):g}" if reached.any() else "fail"
+                each = ", ".join(f"{a}" if s else f"fail ({r})" for a, s, r in zip(t.actions, reached, t.termination))
                 cells.append(f"{median} ({each})" if len(t) else "-")
             legs = "none" if damage == "none" else f"leg{'s' if ',' in damage else ''} {damage} removed"
             lines.append(f"| {legs} | {world} | " + " | ".join(cells) + " |")

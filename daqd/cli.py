@@ -454,22 +454,16 @@ def _add_render(sub):
 
 
 def cmd_reference(args):
-    from daqd.reference import artefacts, quote_tables, quoted_tables, write_reference
+    from daqd.reference import quoted_tables, write_reference
 
-    if args.readme:
-        # checked before the reference is replaced: a README it cannot fill stops the command
-        text = Path(args.readme).read_text(encoding="utf-8")
-        names = {p.as_posix() for p in artefacts(Path(args.results), Path(args.folder))}
-        missing = [n for n in quoted_tables(text) if n not in names]
-        if missing:
-            raise ValueError(f"{args.readme} quotes {', '.join(missing)}, which {args.results} does not hold")
     written = write_reference(
         args.results, args.folder, configs=args.config, benchmarks=args.benchmarks,
-        command=args.command_line, wall_time_s=args.wall_time, rev=args.commit,
+        command=args.command_line, wall_time_s=args.wall_time, rev=args.commit, readme=args.readme,
     )
     print(f"{args.folder}: {len(written)} files")
     if args.readme:
-        print(f"{args.readme}: filled {', '.join(quote_tables(args.readme, args.folder)) or 'no marked table'}")
+        filled = quoted_tables(Path(args.readme).read_text(encoding="utf-8"))
+        print(f"{args.readme}: filled {', '.join(filled) or 'no marked table'}")
 
 
 def _add_reference(sub):

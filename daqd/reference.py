@@ -91,10 +91,11 @@ def job_times(benchmarks: Path) -> pd.DataFrame:
 
 
 def write_reference(results, out, configs=(), benchmarks=None, repo=".", command: str | None = None,
-                    wall_time_s: float | None = None, rev: str = "HEAD") -> list[Path]:
+                    wall_time_s: float | None = None, rev: str = "HEAD", readme=None) -> list[Path]:
     """Copy ``results``' tables and figures into ``out`` (emptied first: a reference is
-    one run's, never a mixture), with ``configs`` and the provenance. Returns the
-    files written, relative to ``out``."""
+    one run's, never a mixture), with ``configs`` and the provenance; then, with
+    ``readme``, refill its marked table blocks (``quote_tables``). Returns the files
+    written, relative to ``out``."""
     results, out, repo = Path(results), Path(out), Path(repo)
     if out.resolve() in (results.resolve(), *results.resolve().parents):
         raise ValueError(f"--out {out} would hold the results folder {results}: give a folder inside it or elsewhere")
@@ -107,6 +108,9 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
             raise ValueError(f"config file {c} does not exist")
     if out.exists() and any(out.iterdir()) and not (out / PROVENANCE).is_file():
         raise ValueError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
+    if readme is not None:
+        held = {f.as_posix() for f in files}
+        read_quoting(readme, held.__contains__, results)
     times = job_times(benchmarks) if benchmarks is not None and Path(benchmarks).is_dir() else None
     code = commit(repo, rev)
     # everything is read and checked before the old reference is removed
@@ -128,6 +132,8 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
     facts = {**code, "machine": machine(), "command": command, "wall_time_s": wall_time_s,
              "written": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
     (out / PROVENANCE).write_text(provenance_text(facts, written, times, configs))
+    if readme is not None:
+        quote_tables(readme, out)
     return sorted([*written, Path(PROVENANCE)])
 
 
@@ -185,16 +191,23 @@ def table_lines(markdown: str) -> str:
     return "".join(line + "\n" for line in markdown.splitlines() if line.startswith("|"))
 
 
+def read_quoting(readme, holds, where) -> tuple[str, list[str]]:
+    """``readme``'s text and the tables it quotes, once each passes ``holds(name)``
+    (else an error naming the tables and ``where`` they were looked for)."""
+    text = Path(readme).read_text(encoding="utf-8")
+    names = quoted_tables(text)
+    missing = [n for n in names if not holds(n)]
+    if missing:
+        raise ValueError(f"{readme} quotes {', '.join(missing)}, which {where} does not hold")
+    return text, names
+
+
 def quote_tables(readme, reference) -> list[str]:
     """Replace every marked block of ``readme`` with the table of the reference file it
     names; the README is rewritten only if every named file exists, and atomically.
     Returns the names filled."""
     readme, reference = Path(readme), Path(reference)
-    text = readme.read_text(encoding="utf-8")
-    names = quoted_tables(text)
-    missing = [n for n in names if not (reference / n).is_file()]
-    if missing:
-        raise ValueError(f"{readme} quotes {', '.join(missing)}, which {reference} does not hold")
+    text, names = read_quoting(readme, lambda name: (reference / name).is_file(), reference)
     filled = BLOCK.sub(lambda m: m.group("open") + table_lines((reference / m.group("name")).read_text(encoding="utf-8"))
                        + m.group("close"), text)
     tmp = readme.with_name(readme.name + ".tmp")

@@ -76,25 +76,20 @@ def _integer(text: str, what: str) -> int:
     return int(value)
 
 
-def _positive_int(text: str) -> int:
-    value = _integer(text, "a positive integer")
-    if not 1 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"expected a positive integer below 2^63, got {text!r}")
-    return value
+def _int_in(low: int, what: str, range_text: str):
+    """An argparse type: an integer (``_integer``) in [low, MAX_SEED], ``what`` and
+    ``range_text`` naming it in the error."""
+    def parse(text: str) -> int:
+        value = _integer(text, what)
+        if not low <= value <= MAX_SEED:
+            raise argparse.ArgumentTypeError(f"expected {range_text}, got {text!r}")
+        return value
+    return parse
 
 
-def _nonnegative_int(text: str) -> int:
-    value = _integer(text, "an integer >= 0")
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2^63), got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    value = _integer(text, "a seed (an integer in [0, 2^63))")
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2^63), got {text!r}")
-    return value
+_positive_int = _int_in(1, "a positive integer", "a positive integer below 2^63")
+_nonnegative_int = _int_in(0, "an integer >= 0", "an integer in [0, 2^63)")
+_seed = _int_in(0, "a seed (an integer in [0, 2^63))", "a seed in [0, 2^63)")
 
 
 def _seconds(text: str) -> float:

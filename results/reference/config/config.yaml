@@ -62,9 +62,9 @@ direct:
 sample_efficiency:
   algorithms: [random, qd, mqd, daqd]
   budget:
-    random: 10000
+    random: 5000       # 5 x B: Fig. 3's random baseline (10,000 added ~40 min to `snakemake -c2` on 2 cores)
     qd: 20000          # 20 x DA-QD's B, the paper's ratio (10^6 vs 5*10^4); also QD@upper of the navigation experiment
-    mqd: 5000
+    mqd: 3000          # 3 x B: M-QD's ratio is read at its own budget
     daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
     map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png

@@ -17,6 +17,8 @@ from daqd.algorithms import ALGORITHMS  # noqa: E402
 
 LABELS = {name: a.label for name, a in ALGORITHMS.items()}
 COLOURS = {name: a.colour for name, a in ALGORITHMS.items()}
+#: line and marker per seed where one panel draws several seeds of one algorithm
+SEED_STYLES = ("-o", "--s", ":^", "-.D")
 
 
 def _save(fig, out):
@@ -245,18 +247,19 @@ def model_accuracy(runs, out, example: dict | None = None):
             if j == 0:
                 ax.legend(fontsize=7, frameon=False)
         ax = axes[i][2]
-        for c in by_algo[algo]:
+        # one colour per algorithm (as in the other figures), so seeds differ by line and marker
+        for k_seed, c in enumerate(by_algo[algo]):
             p, trainings = c.data["predictions"], c.data["trainings"]
             l = (c.config.get("archive") or {}).get("l") or float("nan")
             err = descriptor_error(p)
             calls = np.unique(p["training_call"])
             seen = np.asarray(trainings["n_evals"])[calls]
             med = [np.median(err[p["training_call"] == k]) / l for k in calls]
-            ax.plot(seen, med, "-o", ms=3, color=COLOURS[algo], alpha=0.8, label=f"seed {c.seed}")
-        ax.set_xlabel("real evaluations seen by the model" + (" (x 300 transitions)" if algo == "daqd" else ""))
+            ax.plot(seen, med, SEED_STYLES[k_seed % len(SEED_STYLES)], ms=4, color=COLOURS[algo], alpha=0.8,
+                    label=f"seed {c.seed}")
+        ax.set_xlabel("real evaluations seen by the model" + ("\n(300 transitions each)" if algo == "daqd" else ""))
         ax.set_ylabel("median descriptor error (units of l)")
         ax.set_title(f"{LABELS[algo]}: error per training call", fontsize=8)
-        ax.set_yscale("log")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, frameon=False)
     return _save(fig, out)

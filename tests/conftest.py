@@ -9,6 +9,20 @@ sys.path.insert(0, str(Path(__file__).parent))
 from workflows import SMOKE, SmokeRun, copy_workflow, hashes, snakemake  # noqa: E402
 
 
+#: fixtures that exist once per test session (the smoke run) or once per machine (the Slurm
+#: test cluster): every test that needs one runs on the same pytest-xdist worker
+ONCE = {"smoke", "cluster"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Groups for `--dist loadgroup` (pyproject's addopts): the tests of the smoke run and of
+    the Slurm cluster in one group, so that neither is built twice; every other test with
+    the rest of its module, so that module-scoped fixtures are built once."""
+    for item in items:
+        group = "smoke" if ONCE & set(item.fixturenames) else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture
 def one_torch_thread():
     """One torch thread for the test: with tiny tensors OpenMP's synchronisation costs

@@ -257,7 +257,10 @@ def model_accuracy(runs, out, example: dict | None = None):
             med = [np.median(err[p["training_call"] == k]) / l for k in calls]
             ax.plot(seen, med, SEED_STYLES[k_seed % len(SEED_STYLES)], ms=4, color=COLOURS[algo], alpha=0.8,
                     label=f"seed {c.seed}")
-        ax.set_xlabel("real evaluations seen by the model" + ("\n(300 transitions each)" if algo == "daqd" else ""))
+        # the dynamics model learns from transitions: one per control step of each episode
+        steps = sorted({int(c.config["sim"]["episode_steps"]) for c in by_algo[algo]})
+        per_eval = f"\n({'/'.join(map(str, steps))} transitions each)" if algo == "daqd" else ""
+        ax.set_xlabel("real evaluations seen by the model" + per_eval)
         ax.set_ylabel("median descriptor error (units of l)")
         ax.set_title(f"{LABELS[algo]}: error per training call", fontsize=8)
         ax.grid(alpha=0.3)

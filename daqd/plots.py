@@ -258,8 +258,9 @@ def model_accuracy(runs, out, example: dict | None = None):
             ax.plot(seen, med, SEED_STYLES[k_seed % len(SEED_STYLES)], ms=4, color=COLOURS[algo], alpha=0.8,
                     label=f"seed {c.seed}")
         # the dynamics model learns from transitions: one per control step of each episode
-        steps = sorted({int(c.config["sim"]["episode_steps"]) for c in by_algo[algo]})
-        per_eval = f"\n({'/'.join(map(str, steps))} transitions each)" if algo == "daqd" else ""
+        # (a run made without the simulator, e.g. by a test's fake robot, has no sim section)
+        steps = sorted({int(s) for c in by_algo[algo] if (s := (c.config.get("sim") or {}).get("episode_steps"))})
+        per_eval = f"\n({'/'.join(map(str, steps))} transitions each)" if algo == "daqd" and steps else ""
         ax.set_xlabel("real evaluations seen by the model" + per_eval)
         ax.set_ylabel("median descriptor error (units of l)")
         ax.set_title(f"{LABELS[algo]}: error per training call", fontsize=8)

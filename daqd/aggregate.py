@@ -115,21 +115,22 @@ EMPTY_ARCHIVE = {"size": 0.0, "qd_score": 0.0, "coverage": 0.0, "max_fitness": n
 
 
 def sample_efficiency_long(runs) -> pd.DataFrame:
-    """Every iteration of every run: algorithm, seed, n_evals and the metrics."""
+    """Every real evaluation of every run (the run file's ``/curve``): algorithm,
+    seed, n_evals and the repertoire's metrics after that evaluation."""
     frames = []
     for path in runs:
         run = h5.read_run(path)
-        m = run.metrics
+        c = run.curve
         frames.append(pd.DataFrame({
-            "algorithm": run.algo, "seed": run.seed, "n_evals": m["n_evals"].astype(int),
-            **{k: m[k] for k in EFFICIENCY_METRICS}, "source": str(path),
+            "algorithm": run.algo, "seed": run.seed, "n_evals": np.asarray(c["n_evals"], np.int64),
+            **{k: np.asarray(c[k]) for k in EFFICIENCY_METRICS}, "source": str(path),
         }))
     return pd.concat(frames, ignore_index=True)
 
 
 def _step_values(run: pd.DataFrame, counts: np.ndarray) -> dict:
-    """A run's metrics read as a step function at ``counts``: the archive of its last
-    iteration with at most that many evaluations (an empty one before the first)."""
+    """A run's curve read at ``counts``: the archive after that many evaluations
+    (the last one a run reached beyond its end; an empty one before the first)."""
     run = run.sort_values("n_evals")
     idx = np.searchsorted(run.n_evals.to_numpy(), counts, side="right") - 1
     return {k: np.where(idx >= 0, run[k].to_numpy()[np.maximum(idx, 0)], EMPTY_ARCHIVE[k]) for k in EFFICIENCY_METRICS}
@@ -138,8 +139,8 @@ def _step_values(run: pd.DataFrame, counts: np.ndarray) -> dict:
 def sample_efficiency(long: pd.DataFrame, points: int = 100) -> pd.DataFrame:
     """Median and quartiles over seeds on a common grid of evaluation counts.
 
-    Each run is read as a step function: at n evaluations it holds the archive
-    of its last iteration with at most n evaluations.
+    Each run is read from its per-evaluation curve: at n evaluations it holds
+    the archive after exactly n.
     """
     out = []
     for algo, group in long.groupby("algorithm", sort=True):
@@ -190,8 +191,8 @@ def sample_efficiency_markdown(long: pd.DataFrame) -> str:
         lines.append(f"| {n:,} | " + " | ".join(cells) + " |")
     seeds = long.groupby("algorithm").seed.nunique()
     note = ("\nRepertoire size / QD-score: medians over seeds "
-            f"({', '.join(f'{_label(a)} {seeds[a]}' for a in algos)}) of each run read as a step function "
-            "(the archive of its last iteration within that many evaluations), at every algorithm's budget; "
+            f"({', '.join(f'{_label(a)} {seeds[a]}' for a in algos)}) of the archive after exactly that many "
+            "real evaluations (each run's per-evaluation curve), at every algorithm's budget; "
             "'-': beyond that algorithm's budget. Curves and quartiles: sample_efficiency.csv; "
             "every run's final archive and its file: sample_efficiency_final.csv.\n")
     return "\n".join(lines) + "\n" + note
@@ -219,8 +220,8 @@ RATIO_REFERENCE = "qd"
 
 
 def evals_to_reach(n_evals: np.ndarray, values: np.ndarray, target: float) -> int | None:
-    """The first evaluation count of a (step) curve at which it reaches ``target``;
-    None if it never does."""
+    """The first evaluation count of a curve at which it reaches ``target``; None
+    if it never does."""
     hit = np.flatnonzero(np.asarray(values) >= target)
     return int(np.asarray(n_evals)[hit[0]]) if len(hit) else None
 
@@ -294,7 +295,7 @@ def ratio_markdown(table: pd.DataFrame) -> str:
                          f"| {per_seed} | **{median.ratio_text}** | {int(median.reference_budget):,} |")
     note = (f"\nRatio: the real evaluations {RATIO_REFERENCE.upper()} of the same seed needs to reach the run's final "
             "value, divided by the run's budget B (seed in brackets; \"> R/B\": not reached within QD's R "
-            "evaluations). QD's curve has a point per iteration, so the ratio moves in steps of QD's batch / B. "
+            "evaluations), read from QD's curve after every evaluation, so exact to one evaluation. "
             f"The paper: about {PAPER_RATIO['ratio']} at B = {PAPER_RATIO['budget']:,} (Lim et al. 2022). "
             "Targets and run files: sample_efficiency_ratio.csv.\n")
     return "\n".join(lines) + "\n" + note

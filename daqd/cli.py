@@ -216,7 +216,10 @@ def _add_discover(sub):
     p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
-                   help="also store the archive at these evaluation counts, e.g. 5000,50000")
+                   help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
+                        "a snapshot only observes (the run is the same run without it). With --model-out, "
+                        "the model in force then: inside a batch the model that chose that batch, at a "
+                        "batch's end the model trained after it")
     p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
                                         "M-QD and DA-QD runs also keep their prediction records in OUT")
     p.add_argument("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",

@@ -20,7 +20,7 @@ from daqd import h5
 from daqd.algorithms import ALGORITHMS, get_algorithm, typed_sections
 from daqd.checkpoint import Checkpoint, remove_stale_temporaries
 from daqd.config import canonical_json
-from daqd.qd.discovery import METRIC_COLUMNS, Discovery, archive_arrays
+from daqd.qd.discovery import CURVE_COLUMNS, METRIC_COLUMNS, Discovery, archive_arrays
 from daqd.qd.emitters import SOURCES
 from daqd.tasks import get_task
 
@@ -73,7 +73,7 @@ def checkpoint_path(out: Path) -> Path:
 
 
 def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, seed: int, budget: int,
-              snapshot_at=()) -> Discovery:
+              snapshot_at=(), snapshot_models: bool = False) -> Discovery:
     """The loop of algorithm ``algo`` with the parts its registry entry names."""
     spec = get_algorithm(algo)
     task = get_task(task_name)
@@ -81,31 +81,29 @@ def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, 
     return Discovery(
         task=task, evaluate=evaluate, archive=spec.make_archive(task, typed),
         emitter=spec.make_emitter(typed, surrogate), cfg=typed["discovery"], seed=seed, budget=budget,
-        surrogate=surrogate, snapshot_at=tuple(snapshot_at), algo=algo,
+        surrogate=surrogate, snapshot_at=tuple(snapshot_at), snapshot_models=snapshot_models, algo=algo,
     )
 
 
-def _save_checkpoint(ckpt, run: Discovery, model_snapshots: dict) -> None:
-    ckpt.save(run, model_snapshots)
+def _save_checkpoint(ckpt, run: Discovery) -> None:
+    ckpt.save(run, run.model_snapshots)
     info = ckpt.last_save
     log.debug("checkpoint at %d evaluations: %.2f s, %d new episodes, %d + %d bytes", run.n_evals,
               info["seconds"], info["episodes"], info["main_bytes"], info["store_bytes"])
 
 
-def _load_checkpoint(ckpt, run: Discovery) -> dict:
-    """Resume ``run`` from ``ckpt`` if it holds a checkpoint of these arguments and
-    this code (else remove what is there); returns the model snapshots taken so far.
-    Then the run's replay buffer journals its episodes for the next checkpoints."""
+def _load_checkpoint(ckpt, run: Discovery) -> None:
+    """Resume ``run`` (and the model snapshots it took) from ``ckpt`` if it holds a
+    checkpoint of these arguments and this code (else remove what is there). Then
+    the run's replay buffer journals its episodes for the next checkpoints."""
     loaded = ckpt.load()
-    model_snapshots = {}
     if loaded is None:
         ckpt.discard()
     else:
-        state, model_snapshots = loaded
+        state, run.model_snapshots = loaded
         run.load_state(state)
         log.info("resumed from %s at %d evaluations", ckpt.path, run.n_evals)
     ckpt.attach(run)
-    return model_snapshots
 
 
 def discover(
@@ -139,17 +137,15 @@ def discover(
 
     with Evaluator(workers=workers, config=typed["sim"]) as evaluator:
         run = build_run(algo, task, typed, evaluate=evaluator.evaluate, start_state=evaluator.start_state,
-                        seed=seed, budget=budget, snapshot_at=config["snapshots"])
+                        seed=seed, budget=budget, snapshot_at=config["snapshots"],
+                        snapshot_models=model_out is not None)
         surrogate = run.surrogate
-        # the model as it stood at each snapshot count (for --model-out), kept in the checkpoint
-        model_snapshots = _load_checkpoint(ckpt, run)
+        _load_checkpoint(ckpt, run)
         bar = _progress(progress, budget, run.n_evals, algo)
         last_ckpt = last_log = time.monotonic()
         while not run.finished:
             before = run.n_evals
             row = run.step()
-            if model_out is not None and run.n_evals in run.snapshot_at and run.n_evals != before:
-                model_snapshots[run.n_evals] = surrogate.model_state()
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
             if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
@@ -157,13 +153,13 @@ def discover(
                 log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
                 last_log = time.monotonic()
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
-                _save_checkpoint(ckpt, run, model_snapshots)
+                _save_checkpoint(ckpt, run)
                 last_ckpt = time.monotonic()
         bar.close()
 
     write_run(out, run, config)
     if model_out is not None:
-        write_model(model_out, surrogate, config, seed, model_snapshots)
+        write_model(model_out, surrogate, config, seed, run.model_snapshots)
     ckpt.discard()
     return out
 
@@ -188,6 +184,7 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
         "archive": archive_arrays(run.archive),
         "snapshots": {f"eval_{k}": v for k, v in sorted(run.snapshots.items())},
         "metrics": run.metrics_table(),
+        "curve": run.curve_table(),
     }
     if run.surrogate is not None:
         arrays["predictions"] = run.predictions_table()
@@ -201,6 +198,7 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
         "iterations": run.iteration,
         "snapshot_evals": sorted(run.snapshots),
         "metric_columns": list(METRIC_COLUMNS),
+        "curve_columns": list(CURVE_COLUMNS),
         "sources": list(SOURCES),
     }
     return h5.write_file(out, "daqd.run", arrays, attrs=attrs, config=config, seed=run.seed)

@@ -34,13 +34,23 @@ from daqd import __version__
 
 FORMAT_VERSIONS = {
     # 2: random streams spawned from SeedSequence(seed); /predictions; metrics column `source`
-    "daqd.run": 2,
+    # 3: /curve (the repertoire after every real evaluation); snapshots taken inside a batch
+    #    instead of cutting it (a run with snapshots is the run without them)
+    "daqd.run": 3,
     # 2: weights initialised from the run's own torch stream
     "daqd.dynamics_model": 2,
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
     # 3: incremental: a main file (the state without the replay ring) + an episode store (RowFile)
     "daqd.checkpoint": 3,
+}
+
+
+#: what an older version lacks, for the refusal (the file is rerun, not converted: a
+#: version-2 run with snapshots cut its batches there, so it is another run)
+OLDER_VERSIONS = {
+    ("daqd.run", 2): "it has no per-evaluation /curve and its snapshots cut their batches; "
+                     "rerun the discovery stage that wrote it",
 }
 
 
@@ -293,8 +303,10 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
         )
     if version != FORMAT_VERSIONS[fmt]:
         f.close()
+        hint = OLDER_VERSIONS.get((fmt, version))
         raise FormatError(
             f"{path}: {fmt} format version {version}, this daqd reads version {FORMAT_VERSIONS[fmt]}"
+            + (f" ({hint})" if hint else "")
         )
     return f
 
@@ -342,6 +354,8 @@ class RunData:
     config: dict
     seed: int
     metrics: dict = field(repr=False, default_factory=dict)
+    #: the repertoire after every real evaluation (``/curve``: n_evals, size, qd_score, ...)
+    curve: dict = field(repr=False, default_factory=dict)
     snapshots: tuple[int, ...] = ()
 
 
@@ -361,7 +375,7 @@ def read_run(path, snapshot: int | None = None) -> RunData:
     snapshot = snapshot if snapshot is not None else spec_snapshot
     content = read_file(path, "daqd.run")
     data, attrs = content.data, content.attrs
-    missing = [g for g in ("archive", "metrics") if g not in data] + [a for a in ("task", "algo", "n_evals") if a not in attrs]
+    missing = [g for g in ("archive", "metrics", "curve") if g not in data] + [a for a in ("task", "algo", "n_evals") if a not in attrs]
     if missing:
         raise FormatError(f"{path}: daqd.run file without {', '.join(missing)} (truncated or not written by daqd?)")
     lacking = [k for k in ("genotypes", "descriptors", "fitness", "outcome", "disagreement") if k not in data["archive"]]
@@ -388,5 +402,6 @@ def read_run(path, snapshot: int | None = None) -> RunData:
         config=content.config,
         seed=content.seed,
         metrics=data.get("metrics", {}),
+        curve=data["curve"],
         snapshots=snapshots,
     )

@@ -60,6 +60,9 @@ def _run(c: h5.H5Contents) -> dict:
         if a["algo"] in ALGORITHMS and ALGORITHMS[a["algo"]].model_based:
             info["metrics"]["true_pos_total"] = int(np.sum(metrics["true_pos"]))
             info["metrics"]["false_pos_total"] = int(np.sum(metrics["false_pos"]))
+    curve = c.data.get("curve", {})
+    if curve:
+        info["curve"] = {"rows": int(len(curve["n_evals"])), "columns": sorted(curve)}
     if "predictions" in c.data:
         from daqd.accuracy import per_training_call
 

@@ -181,12 +181,67 @@ TINY = DiscoverStage({"ensemble": {"hidden": [8, 8]}, "training": {"max_steps": 
                       "discovery": {"max_imagined_generations": 2, "batch_size": 50, "min_imagined_additions": 20}})
 
 
-def _discover(monkeypatch, out, crash_after=None):
+def _discover(monkeypatch, out, crash_after=None, algo="daqd", snapshots=(200,)):
     import daqd.hexapod.evaluator
 
     monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", fake_evaluator_class(crash_after))
-    return discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+    model_out = out.with_name("model.h5") if algo == "daqd" else None
+    return discover("omni", algo, 400, 1, out, stage=TINY, snapshots=snapshots, model_out=model_out,
                     progress=False, checkpoint_every_s=0.0)
+
+
+def _datasets(path) -> dict:
+    with h5py.File(path, "r") as f:
+        out = {}
+        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        return out
+
+
+@pytest.mark.parametrize("algo", ["qd", "mqd", "daqd", "map-elites"])
+def test_run_files_with_and_without_a_snapshot_differ_only_in_snapshots(tmp_path, monkeypatch, algo):
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "watched").mkdir()
+    plain, watched = tmp_path / "plain" / "run.h5", tmp_path / "watched" / "run.h5"
+    _discover(monkeypatch, plain, algo=algo, snapshots=())
+    _discover(monkeypatch, watched, algo=algo, snapshots=(175,))  # inside a batch of 50 (100, 150, 200, ...)
+    a, b = _datasets(plain), _datasets(watched)
+    assert sorted(k for k in b if k.startswith("snapshots/")) and not any(k.startswith("snapshots/") for k in a)
+    assert sorted(a) == sorted(k for k in b if not k.startswith("snapshots/"))
+    for key, value in a.items():
+        np.testing.assert_array_equal(value, b[key], err_msg=key)
+    curve = h5.read_run(plain).curve
+    snap = h5.read_run(f"{watched}:175")
+    assert len(snap.fitness) == curve["size"][174] and 175 not in h5.read_run(plain).metrics["n_evals"]
+    if algo == "daqd":  # the model file too: the same model, and its snapshot at 175
+        m_plain, m_watched = _datasets(plain.with_name("model.h5")), _datasets(watched.with_name("model.h5"))
+        assert sorted(m_plain) == sorted(k for k in m_watched if not k.startswith("snapshots/"))
+        for key, value in m_plain.items():
+            np.testing.assert_array_equal(value, m_watched[key], err_msg=key)
+        assert any(k.startswith("snapshots/eval_175/") for k in m_watched)
+
+
+def test_killed_between_the_two_parts_of_a_split_batch_resumes_to_identical_files(tmp_path, monkeypatch):
+    import daqd.qd.discovery
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "killed").mkdir()
+    whole, out = tmp_path / "whole" / "run.h5", tmp_path / "killed" / "run.h5"
+    _discover(monkeypatch, whole, snapshots=(175,))
+    real = daqd.qd.discovery.archive_arrays
+
+    def killed(archive):  # the snapshot is taken between the batch's two parts: die there
+        raise Crash
+
+    monkeypatch.setattr(daqd.qd.discovery, "archive_arrays", killed)
+    with pytest.raises(Crash):
+        _discover(monkeypatch, out, snapshots=(175,))
+    ckpt = checkpoint_path(out)
+    assert ckpt.exists() and not out.exists()
+    assert h5.read_file(ckpt, "daqd.checkpoint").attrs["n_evals"] < 175  # the last whole iteration
+    monkeypatch.setattr(daqd.qd.discovery, "archive_arrays", real)
+    _discover(monkeypatch, out, snapshots=(175,))
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
 
 
 def test_model_snapshots_survive_a_resume_and_files_are_identical(tmp_path, monkeypatch, caplog):

@@ -218,6 +218,29 @@ def test_damaged_or_foreign_files_get_one_line(tmp_path, capsys):
     assert "lacks columns" in err and "daqd aggregate navigation" in err
 
 
+def test_a_version_2_run_file_is_refused_naming_the_file_and_the_version(tmp_path, capsys):
+    import h5py
+
+    from daqd.cli import main as daqd_main
+
+    from fakes import fake_run
+    from daqd.experiment import write_run
+
+    run = fake_run("qd", 300, 0)
+    while not run.finished:
+        run.step()
+    path = write_run(tmp_path / "old.h5", run, {})
+    with h5py.File(path, "r+") as f:  # as a run written before per-evaluation curves
+        f.attrs["format_version"] = 2
+        del f["curve"]
+    for args in (["inspect", str(path)],
+                 ["aggregate", "sample-efficiency", "--runs", str(path), "--out", str(tmp_path / "se.csv")]):
+        assert daqd_main(args) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and "version 2" in err and "reads version 3" in err and "rerun" in err, err
+    assert not (tmp_path / "se.csv").exists()
+
+
 def test_multi_line_errors_are_folded():
     from daqd.cli import _one_line
 

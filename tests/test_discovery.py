@@ -30,10 +30,71 @@ def test_budget_and_snapshots_are_exact(algo):
     assert run.n_evals == 1234
     assert sorted(run.snapshots) == [250, 999]
     n = run.metrics_table()["n_evals"]
-    assert 250 in n and 999 in n and n[-1] == 1234
-    assert np.all(np.diff(n) > 0)
+    assert n[-1] == 1234 and np.all(np.diff(n) > 0)
+    # a snapshot is the archive after exactly that many evaluations, even inside a batch
+    curve = run.curve_table()
+    np.testing.assert_array_equal(curve["n_evals"], np.arange(1, 1235))
+    for count in (250, 999):
+        snap = run.snapshots[count]
+        assert len(snap["fitness"]) == curve["size"][count - 1]
+        assert OMNI.qd_score(snap["fitness"]) == curve["qd_score"][count - 1]
+        assert np.max(snap["fitness"]) == curve["max_fitness"][count - 1]
     # a snapshot is the archive as it stood then, not a view on the final one
     assert len(run.snapshots[250]["fitness"]) <= len(run.snapshots[999]["fitness"])
+
+
+def _same_run(a, b):
+    """Everything but the snapshots: archive, metrics, curve, predictions, trainings, random streams."""
+    for key, value in a.archive.state().items():
+        np.testing.assert_array_equal(value, b.archive.state()[key], err_msg=key)
+    np.testing.assert_array_equal(np.array(a.metrics), np.array(b.metrics))
+    for table in ("curve_table", "predictions_table", "trainings_table"):
+        for key, value in getattr(a, table)().items():
+            np.testing.assert_array_equal(value, getattr(b, table)()[key], err_msg=f"{table} {key}")
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+
+
+@pytest.mark.parametrize("algo", list(ALGORITHMS))
+def test_a_snapshot_observes_and_does_not_change_the_run(algo):
+    plain = run_all(make(algo, budget=1500))
+    # 250 and 1111 fall inside batches (100, then 200 at a time), 300 at a batch's end
+    watched = run_all(make(algo, budget=1500, snapshots=(250, 300, 1111)))
+    _same_run(plain, watched)
+    assert plain.snapshots == {} and sorted(watched.snapshots) == [250, 300, 1111]
+    curve = plain.curve_table()
+    for count, snap in watched.snapshots.items():
+        assert len(snap["fitness"]) == curve["size"][count - 1]
+        assert OMNI.qd_score(snap["fitness"]) == curve["qd_score"][count - 1]
+
+
+def test_a_model_snapshot_is_the_model_in_force_after_that_many_evaluations():
+    ends = run_all(make("daqd", budget=700)).metrics_table()["n_evals"].astype(int)
+    inside, end = ends[1] + 50, ends[2]
+    assert inside < ends[2]
+    run = make("daqd", budget=700, snapshots=(inside, end))
+    run.snapshot_models = True
+    run_all(run)
+    # the fake model's state is the number of evaluations it has observed: inside a
+    # batch it is the model that chose that batch, at its end the one after it
+    assert {k: int(v["observed"]) for k, v in run.model_snapshots.items()} == {inside: ends[1], end: end}
+
+
+def test_model_snapshots_need_a_surrogate():
+    with pytest.raises(ValueError, match="surrogate"):
+        Discovery(task=OMNI, evaluate=FakeEvaluator(), archive=UnstructuredArchive(0.05, 0.1, 15, 2, 36),
+                  emitter=IsoLineEmitter(0.01, 0.2), cfg=DiscoveryConfig(), seed=0, budget=10,
+                  snapshot_models=True)
+
+
+def test_the_curve_ends_each_iteration_at_its_metrics_row():
+    run = run_all(make("qd", budget=1500))
+    metrics, curve = run.metrics_table(), run.curve_table()
+    at = metrics["n_evals"].astype(int) - 1
+    for key in ("size", "qd_score", "max_fitness", "mean_fitness", "coverage"):
+        np.testing.assert_array_equal(curve[key][at], metrics[key], err_msg=key)
+    # and in between it moves one evaluation at a time: size grows by at most one
+    assert set(np.diff(curve["size"]).tolist()) <= {0, 1}
+    assert curve["size"][0] == 1 and curve["size"][-1] == len(run.archive)
 
 
 def test_random_initialisation_then_generations():

@@ -8,8 +8,12 @@ from daqd.aggregate import TABLE1_ROWS, sample_efficiency, sample_efficiency_lon
 from daqd.experiment import write_run
 from daqd.transfer import select_few_shot
 
+from daqd.tasks import get_task
+
 from fakes import fake_run
 from files import sha256
+
+OMNI = get_task("omni")
 
 
 def small_run(seed=0, budget=700, task="omni", algo="qd"):
@@ -109,21 +113,23 @@ def test_table1_rows_columns_and_medians(tmp_path):
     assert set(long.source) >= {str(p) for p in transfers}
 
 
-def test_sample_efficiency_is_a_step_function_over_seeds(tmp_path):
-    paths = [write_run(tmp_path / f"qd/seed{s}/run.h5", small_run(s, 900), {}) for s in range(3)]
+def test_sample_efficiency_reads_each_run_after_exactly_n_evaluations(tmp_path):
+    runs = [small_run(s, 900) for s in range(3)]
+    paths = [write_run(tmp_path / f"qd/seed{s}/run.h5", run, {}) for s, run in enumerate(runs)]
     long = sample_efficiency_long(paths)
-    table = sample_efficiency(long, points=9)
-    assert list(table.n_evals) == [100, 200, 300, 400, 500, 600, 700, 800, 900]
+    assert len(long) == 3 * 900  # a row per real evaluation, not per iteration
+    table = sample_efficiency(long, points=18)
+    assert list(table.n_evals) == list(range(50, 901, 50))
     at = table.set_index("n_evals")
-    # at 200 evaluations every seed still holds its 100-evaluation archive
-    first = long[long.n_evals == 100].groupby("seed")["size"].first()
-    assert at.loc[200, "size_median"] == np.median(first)
-    final = long[long.n_evals == 900]["size"]
+    # 250 lies inside a batch (100, then 200 at a time): each seed's archive after exactly 250
+    sizes = [run.curve_table()["size"][249] for run in runs]
+    assert at.loc[250, "size_median"] == np.median(sizes)
+    assert sizes != [run.metrics_table()["size"][1] for run in runs]  # not the iteration's end (300)
+    final = [len(run.archive) for run in runs]
     assert at.loc[900, "size_median"] == np.median(final)
     assert (table.size_q25 <= table.size_median).all() and (table.size_median <= table.size_q75).all()
-    # before the first iteration every archive is empty
-    early = sample_efficiency(long, points=90).set_index("n_evals").loc[50]
-    assert early.size_median == 0 and early.qd_score_q75 == 0 and np.isnan(early.max_fitness_median)
+    qd = [OMNI.qd_score(run.archive.fitness) for run in runs]
+    assert at.loc[900, "qd_score_median"] == pytest.approx(np.median(qd), rel=1e-12)
 
 
 def test_final_rows_are_listed_by_algorithm_then_seed(tmp_path):
@@ -186,6 +192,12 @@ def test_ratio_and_accuracy_from_run_files(tmp_path):
         paths.append(write_run(tmp_path / f"{algo}.h5", run, {"archive": {"l": 0.05}}))
     table = write_sample_efficiency_ratio(paths, tmp_path / "ratio.csv")
     assert len(table) == 4 and (tmp_path / "ratio.csv").exists()
+    # exact to one evaluation: the first count of QD's per-evaluation curve at the target
+    qd_curve = h5.read_run(paths[0]).curve
+    for row in table[table.seed != "median"].itertuples():
+        hit = np.flatnonzero(qd_curve[row.metric] >= row.target)
+        expected = int(qd_curve["n_evals"][hit[0]]) if len(hit) else None
+        assert (row.reference_evals if row.reached else None) == expected, row.metric
     content = h5.read_file(paths[1], "daqd.run")
     calls = per_training_call(content.data["predictions"], 0.05)
     assert sum(c["records"] for c in calls) == len(content.data["predictions"]["iteration"]) > 0

@@ -10,8 +10,13 @@ differ only in the parts they plug in.
 Every algorithm starts alike: random genotypes in batches of ``init_batch``
 while the archive holds at most ``init_threshold`` entries.
 
-Budgets count real evaluations. Batches are cut at every snapshot count and at
-the budget, so a snapshot "at 50,000 evaluations" holds exactly 50,000.
+Budgets count real evaluations; the last batch is cut at the budget. The
+archive takes a batch one candidate at a time, so the loop records the
+repertoire after every single real evaluation (``/curve`` in the run file: size,
+QD-score, max and mean fitness, coverage), and a snapshot "at 50,000
+evaluations" is the archive after exactly 50,000, taken between the candidates
+of the batch that crosses it. A snapshot only observes: the batch goes on, the
+next one is bred from the whole, and the run is the same run with or without it.
 
 When an emitter proposes skills with a model's predictions, the loop keeps a
 prediction record per real evaluation (``/predictions`` in the run file):
@@ -43,6 +48,9 @@ METRIC_COLUMNS = (
     "mean_fitness", "coverage", "true_pos", "false_pos", "imagined_generations",
     "imagined_size", "holdout_loss", "source",
 )
+
+#: the repertoire after every real evaluation (``/curve``): row i holds it after i + 1
+CURVE_COLUMNS = ("n_evals", "size", "qd_score", "max_fitness", "mean_fitness", "coverage")
 
 #: prediction records: one row per real evaluation of a model-chosen genotype
 PREDICTION_COLUMNS = ("iteration", "training_call", "status", "predicted_fitness", "fitness", "disagreement")
@@ -88,6 +96,8 @@ class Discovery:
     budget: int
     surrogate: Surrogate | None = None
     snapshot_at: tuple[int, ...] = ()
+    #: also keep the surrogate's model at every snapshot count (``--model-out``)
+    snapshot_models: bool = False
     #: the registry name, recorded in the run file
     algo: str = ""
     # state
@@ -97,6 +107,10 @@ class Discovery:
     finished: bool = False
     metrics: list = field(default_factory=list)
     snapshots: dict = field(default_factory=dict)
+    #: the surrogate's model state at each snapshot count (with ``snapshot_models``)
+    model_snapshots: dict = field(default_factory=dict)
+    #: (evaluations, len(CURVE_COLUMNS)) blocks, one per iteration
+    curve: list = field(default_factory=list)
     last_train: dict | None = None
     predictions: list = field(default_factory=list)
     #: (iteration, real evaluations seen) of every training call of the surrogate
@@ -110,6 +124,8 @@ class Discovery:
             raise ValueError(f"snapshot counts {bad} lie outside (0, budget={self.budget}]")
         if len(self.archive):
             raise ValueError("a run starts from an empty archive")
+        if self.snapshot_models and self.surrogate is None:
+            raise ValueError("model snapshots need a surrogate")
         self.snapshot_at = tuple(sorted(set(self.snapshot_at)))
         self.rng = generator(self.seed, "loop")
         self.init_emitter = RandomEmitter(self.archive.genotypes.shape[1])
@@ -118,9 +134,8 @@ class Discovery:
     # -- one iteration --------------------------------------------------------------
 
     def _room(self) -> int:
-        """Real evaluations allowed before the next snapshot or the budget."""
-        nxt = [s for s in self.snapshot_at if s > self.n_evals] + [self.budget]
-        return min(nxt) - self.n_evals
+        """Real evaluations left in the budget."""
+        return self.budget - self.n_evals
 
     def _ask(self, room: int) -> Proposal:
         if len(self.archive) <= self.cfg.init_threshold:
@@ -146,7 +161,7 @@ class Discovery:
         extra = {"outcome": final_outcome(traj.states)}
         if proposal.predicted is not None:
             extra["disagreement"] = proposal.predicted["disagreement"][:, None]
-        status = self.archive.add(proposal.genotypes, desc, fit, extra=extra)
+        status = self._add(proposal.genotypes, desc, fit, extra)
         self.n_evals += len(proposal)
         if proposal.predicted is not None:
             self._keep_predictions(proposal, desc, fit, status, training_call)
@@ -156,10 +171,33 @@ class Discovery:
             if info is not None:
                 self.last_train = info
                 self.trainings.append((self.iteration, self.n_evals))
-        if self.n_evals in self.snapshot_at:
-            self.snapshots[self.n_evals] = archive_arrays(self.archive)
+        if self.n_evals in self.snapshot_at and self.snapshot_models:
+            # at a batch's end: the model after that batch, the one that proposes the next
+            self.model_snapshots[self.n_evals] = self.surrogate.model_state()
         self.finished = self.n_evals >= self.budget
         return self._record(proposal, status)
+
+    def _add(self, genotypes, desc, fit, extra) -> np.ndarray:
+        """Insert a batch one candidate at a time (an archive's batch is exactly
+        that sequence), recording the repertoire after each and taking the
+        snapshots whose counts fall in this batch."""
+        n = len(fit)
+        status = np.empty(n, np.int8)
+        rows = np.empty((n, len(CURVE_COLUMNS)))
+        for i in range(n):
+            one = slice(i, i + 1)
+            status[one] = self.archive.add(genotypes[one], desc[one], fit[one],
+                                           extra={k: v[one] for k, v in extra.items()})
+            count = self.n_evals + i + 1
+            stats = repertoire_stats(self.task, self.archive)
+            rows[i] = [count] + [stats[c] for c in CURVE_COLUMNS[1:]]
+            if count in self.snapshot_at:
+                self.snapshots[count] = archive_arrays(self.archive)
+                if self.snapshot_models and i < n - 1:
+                    # inside a batch: the model that chose it (it has not seen the batch yet)
+                    self.model_snapshots[count] = self.surrogate.model_state()
+        self.curve.append(rows)
+        return status
 
     def _keep_predictions(self, proposal: Proposal, desc, fit, status, training_call: int) -> None:
         p = proposal.predicted
@@ -199,6 +237,21 @@ class Discovery:
         table = np.asarray(self.metrics, dtype=float).reshape(-1, len(METRIC_COLUMNS))
         return {c: table[:, i] for i, c in enumerate(METRIC_COLUMNS)}
 
+    def curve_table(self) -> dict[str, np.ndarray]:
+        """The repertoire after every real evaluation, as the run file stores it (``/curve``)."""
+        table = self._curve_array()
+        out = {c: table[:, i] for i, c in enumerate(CURVE_COLUMNS)}
+        out["n_evals"] = out["n_evals"].astype(np.int64)
+        out["size"] = out["size"].astype(np.int64)
+        return out
+
+    def _curve_array(self) -> np.ndarray:
+        if not self.curve:
+            return np.empty((0, len(CURVE_COLUMNS)))
+        if len(self.curve) > 1:  # one block, so that state() and later calls stay cheap
+            self.curve = [np.concatenate(self.curve)]
+        return self.curve[0]
+
     def trainings_table(self) -> dict[str, np.ndarray]:
         """Per training call: its iteration and the real evaluations the model had seen."""
         t = np.asarray(self.trainings, np.int64).reshape(-1, 2)
@@ -229,6 +282,7 @@ class Discovery:
             "counters": np.array([self.iteration, self.n_evals, self.n_model_evals, self.imagined_size, int(self.finished)]),
             "metrics": np.asarray(self.metrics, dtype=float).reshape(-1, len(METRIC_COLUMNS)),
             "snapshots": {f"eval_{k}": v for k, v in self.snapshots.items()},
+            "curve": self._curve_array().copy(),
             "last_train": dict(self.last_train) if self.last_train else None,
             "predictions": self.predictions_table(),
             "trainings": np.asarray(self.trainings, np.int64).reshape(-1, 2),
@@ -242,6 +296,8 @@ class Discovery:
         self.iteration, self.n_evals, self.n_model_evals, self.imagined_size, self.finished = it, ne, nm, isz, bool(fin)
         self.metrics = [list(r) for r in np.asarray(state["metrics"])]
         self.snapshots = {int(k.split("_")[1]): v for k, v in state["snapshots"].items()}
+        curve = np.asarray(state["curve"], float).reshape(-1, len(CURVE_COLUMNS))
+        self.curve = [curve.copy()] if len(curve) else []
         self.last_train = state["last_train"]
         p = state["predictions"]
         self.predictions = [] if len(p["iteration"]) == 0 else [{

@@ -15,7 +15,7 @@ from daqd.config import ConfigError, from_dict
 from daqd.hexapod import controller, robot
 from daqd.hexapod.evaluator import Evaluator
 from daqd.hexapod.sim import REALITY_GAP, HexapodSim, Perturbation, SimConfig
-from daqd.trajectory import POS, QDOT, Q, STATE_DIM, T
+from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, Q, ROTVEC, STATE_DIM, T
 
 
 def tripod(forward: bool = True) -> np.ndarray:
@@ -117,6 +117,24 @@ def test_tripod_walks_forward(sim):
     states, _ = sim.episode(tripod())
     x, y = states[-1, POS][:2]
     assert x > 0.4 and abs(y) < 0.2
+
+
+def test_base_velocities_are_in_the_body_frame_as_dart_reports_them(sim, random_params):
+    from scipy.spatial.transform import Rotation
+
+    with HexapodSim(SimConfig(base_velocity_frame="world")) as world_sim:
+        world, _ = world_sim.episode(random_params[1])
+    body, _ = sim.episode(random_params[1])
+    # the same episode: only the velocities' frame differs
+    np.testing.assert_array_equal(body[:, :ANG_VEL.start], world[:, :ANG_VEL.start])
+    np.testing.assert_array_equal(body[:, LIN_VEL.stop:], world[:, LIN_VEL.stop:])
+    turn = Rotation.from_rotvec(body[:, ROTVEC])  # base to world
+    np.testing.assert_allclose(turn.apply(body[:, LIN_VEL]), world[:, LIN_VEL], atol=1e-12)
+    np.testing.assert_allclose(turn.apply(body[:, ANG_VEL]), world[:, ANG_VEL], atol=1e-12)
+    assert np.abs(np.abs(body[:, LIN_VEL]) - np.abs(world[:, LIN_VEL])).max() > 1e-3  # the skill turns
+    # the world-frame velocity integrates to the displacement (the body-frame one would not)
+    moved = world[:, LIN_VEL][1:, :2].sum(axis=0) * SimConfig().control_dt
+    np.testing.assert_allclose(moved, world[-1, POS][:2], atol=0.05)
 
 
 def test_damaged_robot_still_walks():

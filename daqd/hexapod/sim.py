@@ -7,7 +7,8 @@ limit, with the motor force limited to the URDF effort (40). The command is
 held over the physics substeps of a control step, as RobotDART holds it.
 
 States follow docs/architecture.md §2: ``[rotvec(3), base_xyz(3) relative to the start,
-q(18), ang_vel(3), lin_vel(3), qdot(18)]`` with world-frame velocities.
+q(18), ang_vel(3), lin_vel(3), qdot(18)]``, base velocities in the base's own frame
+as DART's FreeJoint reports them (``SimConfig.base_velocity_frame``).
 Joints of removed legs read 0.
 """
 
@@ -19,7 +20,7 @@ import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import Callable, Literal, NamedTuple
 
 import numpy as np
 import pybullet as p
@@ -33,6 +34,14 @@ from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, ROTVEC, STATE_DIM, T, Q
 SERVO_GAIN_DT = math.pi
 
 OBSTACLE_HEIGHT = 0.2
+
+
+def to_body_frame(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """World-frame vectors ``v`` (N, 3) in the frames of orientations ``quat`` (N, 4,
+    x y z w): ``R^T v``, written out per row so that a row's result does not depend on how
+    many rows are converted together (the start state is one row, an episode 301)."""
+    r = Rotation.from_quat(quat).as_matrix()  # (N, 3, 3), body to world
+    return r[:, 0, :] * v[:, 0:1] + r[:, 1, :] * v[:, 1:2] + r[:, 2, :] * v[:, 2:3]
 
 
 @dataclass(frozen=True)
@@ -53,6 +62,9 @@ class SimConfig:
     solver_iterations: int = param(50, ge=1, doc="sequential-impulse iterations per physics step "
                                                  "(pybullet default 50)")
     gravity: float = param(9.81, ge=0, doc="gravity magnitude (m/s^2)")
+    base_velocity_frame: Literal["body", "world"] = param(
+        "body", doc="frame of the state's base angular and linear velocities: body (the authors' DART "
+                    "FreeJoint velocities) or world (pybullet's getBaseVelocity as it is)")
 
     def __post_init__(self):
         check_bounds(self, "sim")
@@ -274,6 +286,11 @@ class HexapodSim:
         # one vectorised conversion per episode, not one per step
         states[:, ROTVEC] = Rotation.from_quat(quat).as_rotvec()
         states[:, POS] = pos - origin
+        if self.config.base_velocity_frame == "body":
+            # DART's FreeJoint velocities, which the authors' state holds, are the base's
+            # twist in its own frame (docs/decisions.md §4.7); pybullet's are in the world frame.
+            # The base's inertial origin is its link origin, so no lever-arm term.
+            vel = np.concatenate([to_body_frame(quat, vel[:, :3]), to_body_frame(quat, vel[:, 3:])], axis=1)
         states[:, ANG_VEL.start : LIN_VEL.stop] = vel
         states[:, Q.start + self._slots] = q
         states[:, QDOT.start + self._slots] = qd

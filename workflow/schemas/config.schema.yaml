@@ -77,6 +77,13 @@ $defs:
         type: number
         minimum: 0
         default: 9.81
+      base_velocity_frame:
+        description: 'frame of the state''s base angular and linear velocities: body (the authors'' DART
+          FreeJoint velocities) or world (pybullet''s getBaseVelocity as it is)'
+        enum:
+        - body
+        - world
+        default: body
   archive:
     description: 'ArchiveConfig of daqd.qd.archive (read by random, qd, mqd, daqd; the unstructured archive,
       per task). ``l``: novelty distance in descriptor units (0.015 = 4.5 cm for omni); ``eps``: tolerance

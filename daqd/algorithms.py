@@ -19,7 +19,7 @@ from typing import Callable
 
 from daqd.hexapod.controller import N_PARAMS
 from daqd.hexapod.sim import SimConfig
-from daqd.models.config import DirectConfig, EnsembleConfig, TrainingConfig
+from daqd.models.config import DirectConfig, EnsembleConfig, InvariantConfig, TrainingConfig
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
 from daqd.qd.discovery import EXTRA_COLUMNS, DiscoveryConfig
 from daqd.qd.emitters import ImaginationEmitter, IsoLineEmitter, RandomEmitter
@@ -34,6 +34,7 @@ CONFIG_SECTIONS = {
     "ensemble": EnsembleConfig,
     "training": TrainingConfig,
     "direct": DirectConfig,
+    "invariant": InvariantConfig,
 }
 #: the sections every algorithm reads
 COMMON_SECTIONS = ("sim", "discovery")
@@ -59,6 +60,9 @@ class Algorithm:
     writes_model: bool = False
     #: package parts it runs beyond the loop (inputs of its Snakemake job)
     sources: tuple[str, ...] = ()
+    #: typed sections -> the sections as this algorithm runs them (its own section applied
+    #: to the shared ones), so that the run file records the values used
+    resolve: Callable | None = None
 
     @property
     def model_based(self) -> bool:
@@ -87,9 +91,12 @@ def iso_line_emitter(typed, surrogate):
 
 def imagination_emitter(typed, surrogate):
     d = typed["discovery"]
+    # the spread limit in l, as metres of final position (checked by typed_sections)
+    limit = None if d.max_spread is None else d.max_spread * typed["archive"].l * surrogate.task.position_scale
     return ImaginationEmitter(
         surrogate, iso_line_emitter(typed, None), batch_size=d.batch_size, min_additions=d.min_imagined_additions,
         max_generations=d.max_imagined_generations, stop_on_empty=d.stop_on_empty_imagination,
+        max_disagreement=limit,
     )
 
 
@@ -98,6 +105,13 @@ def dynamics_surrogate(task, typed, start_state, seed):
 
     return DynamicsSurrogate(task, start_state, typed["ensemble"], typed["training"],
                              aggregate=typed["discovery"].aggregate, seed=seed)
+
+
+def invariant_sections(typed):
+    typed = dict(typed)
+    typed["ensemble"], typed["training"], typed["discovery"] = typed["invariant"].apply(
+        typed["ensemble"], typed["training"], typed["discovery"])
+    return typed
 
 
 def direct_surrogate(task, typed, start_state, seed):
@@ -121,6 +135,11 @@ ALGORITHMS: dict[str, Algorithm] = {
         Algorithm("daqd", "DA-QD", "tab:red", "DA-QD: imagination through a probabilistic dynamics ensemble",
                   ("archive", "ensemble", "training"), unstructured_archive, imagination_emitter,
                   dynamics_surrogate, writes_model=True, sources=("models",)),
+        Algorithm("daqd-inv", "DA-QD (invariant model)", "tab:green",
+                  "DA-QD with our model (not the paper's): heading-frame state, early stopping on whole "
+                  "episodes, uncertainty as the spread of positions (the `invariant` section)",
+                  ("archive", "ensemble", "training", "invariant"), unstructured_archive, imagination_emitter,
+                  dynamics_surrogate, writes_model=True, sources=("models",), resolve=invariant_sections),
         Algorithm("map-elites", "MAP-Elites", "tab:purple",
                   "MAP-Elites: grid archive over the descriptor bounds, uniform selection, Iso+LineDD",
                   ("grid",), grid_archive, iso_line_emitter),
@@ -155,4 +174,25 @@ def typed_sections(name: str, task, stage: dict) -> dict:
     for section in ("archive", "grid"):
         if section in typed:
             typed[section] = typed[section].for_task(task)
+    spec = get_algorithm(name)
+    if spec.resolve is not None:
+        typed = spec.resolve(typed)
+    _check_combinations(spec, task, typed)
     return typed
+
+
+def _check_combinations(spec: Algorithm, task, typed: dict) -> None:
+    """Settings that are valid alone but not together, refused before any compute."""
+    from daqd.config import ConfigError
+
+    d, ens = typed["discovery"], typed.get("ensemble")
+    if d.max_spread is not None and spec.model_based:
+        if ens is None or ens.disagreement != "position":
+            raise ConfigError("discovery.max_spread limits the spread of the members' final positions: "
+                              "it needs ensemble.disagreement: position (a dynamics ensemble)")
+        if task.position_scale is None:
+            raise ConfigError(f"discovery.max_spread is in l of a position descriptor; the {task.name} "
+                              "task's descriptor is no position")
+    if ens is not None and ens.state == "heading" and typed["sim"].base_velocity_frame != "body":
+        raise ConfigError("ensemble.state: heading turns body-frame base velocities into the heading frame: "
+                          "it needs sim.base_velocity_frame: body")

@@ -188,7 +188,7 @@ def build_schema() -> dict:
             "false) so that a misspelt key stops the workflow with a message naming it. Keys that a stage "
             f"passes to the daqd CLI ({sections}, tasks.*.archive, navigation.trial) are generated from the "
             "typed configs of the package, with their ranges and defaults; keys left out take the package's "
-            "(paper) defaults, and so do the sections that are not required (ensemble, training, direct, "
+            "(paper) defaults, and so do the sections that are not required (ensemble, training, direct, invariant, "
             "grid, render) when absent."
         ),
         "type": "object",

@@ -75,6 +75,9 @@ class Task:
     #: omni position is not clipped: a skill beyond +-1.5 m falls outside; grids clip it)
     descriptor_low: float = 0.0
     descriptor_high: float = 1.0
+    #: metres per descriptor unit where the descriptor is the final (x, y) position (omni);
+    #: None where it is not (a spread of positions then has no measure in l)
+    position_scale: float | None = None
 
     def evaluate(self, states) -> tuple[np.ndarray, np.ndarray]:
         return self.descriptor(states), self.fitness(states)
@@ -87,7 +90,7 @@ class Task:
 
 
 TASKS = {
-    "omni": Task("omni", omni_descriptor, omni_fitness, 2, np.pi, 0.015),
+    "omni": Task("omni", omni_descriptor, omni_fitness, 2, np.pi, 0.015, position_scale=2 * OMNI_HALF_RANGE),
     "forward": Task("forward", forward_descriptor, forward_fitness, 6, None, 0.2),
 }
 

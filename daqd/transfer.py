@@ -67,7 +67,7 @@ class ImaginedEvaluator:
     def disagreement(self, genotypes: np.ndarray) -> np.ndarray:
         from daqd.models.imagination import disagreement
 
-        return disagreement(self.rollouts(genotypes)).astype(np.float64)
+        return disagreement(self.rollouts(genotypes), self.model.config.disagreement).astype(np.float64)
 
 
 def load_model(path):

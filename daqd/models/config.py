@@ -4,6 +4,7 @@ validates (and records) its whole stage config without importing torch."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -22,6 +23,14 @@ class EnsembleConfig:
     weight_decay: tuple[float, ...] = param(
         (2.5e-5, 5e-5, 7.5e-5), item_ge=0,
         doc="L2 coefficient per layer (each hidden layer, then the output layer): len(hidden) + 1 values")
+    state: Literal["authors", "heading"] = param(
+        "authors", doc="what the model sees: the recorded 48-D state and its change (authors), or the state "
+                       "in the robot's heading frame without x, y and yaw, the pose integrated in the "
+                       "rollout (heading; daqd/models/frames.py)")
+    disagreement: Literal["state", "position"] = param(
+        "state", doc="a skill's uncertainty: the members' mean |gap| over the 48 final state dimensions "
+                     "(state, the authors'), or the mean distance (m) of the members' final (x, y) from "
+                     "their mean (position)")
 
     def __post_init__(self):
         check_bounds(self, "ensemble")
@@ -61,6 +70,9 @@ class TrainingConfig:
                                           "min_improvement relative gain")
     min_improvement: float = param(0.01, ge=0, doc="relative holdout-loss gain an epoch must make")
     max_steps: int = param(100_000, ge=1, doc="gradient steps per training call")
+    holdout_split: Literal["transition", "episode"] = param(
+        "transition", doc="the early-stopping holdout: random transitions (the authors'), or whole episodes, "
+                          "so that a held-out skill is one the model never saw a step of")
     train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
     train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
                                                 "were made since the last training")
@@ -88,3 +100,40 @@ class DirectConfig:
 
     def __post_init__(self):
         check_bounds(self, "direct")
+
+
+@dataclass(frozen=True)
+class InvariantConfig:
+    """DA-QD (invariant model), our departure from the paper: what it changes in the
+    authors' DA-QD, one switch per element (each false: the shared section's value)."""
+
+    heading_state: bool = param(True, doc="the model's state in the robot's heading frame, without x, y "
+                                          "and yaw (ensemble.state: heading)")
+    holdout_by_episode: bool = param(True, doc="the early-stopping holdout of whole episodes "
+                                               "(training.holdout_split: episode)")
+    max_steps: int = param(100_000, ge=1, doc="gradient-step cap per training call, so that early stopping "
+                                              "ends every call (the authors' cap; training.max_steps is DA-QD's)")
+    mean_of_members: bool = param(True, doc="imagined skills scored on the members' mean trajectory "
+                                            "(discovery.aggregate: mean)")
+    position_disagreement: bool = param(True, doc="uncertainty = spread of the members' final positions, also "
+                                                  "for Table I's few-shot choice (ensemble.disagreement: position)")
+    max_spread: float | None = param(2.0, gt=0, doc="imagination adds no skill whose members' final positions "
+                                                    "spread more than this many l; null = no limit")
+
+    def __post_init__(self):
+        check_bounds(self, "invariant")
+
+    def apply(self, ensemble: EnsembleConfig, training: TrainingConfig, discovery):
+        """The three sections as this algorithm runs them."""
+        import dataclasses
+
+        ensemble = dataclasses.replace(
+            ensemble, state="heading" if self.heading_state else ensemble.state,
+            disagreement="position" if self.position_disagreement else ensemble.disagreement)
+        training = dataclasses.replace(
+            training, holdout_split="episode" if self.holdout_by_episode else training.holdout_split,
+            max_steps=self.max_steps)
+        discovery = dataclasses.replace(
+            discovery, aggregate="mean" if self.mean_of_members else discovery.aggregate,
+            max_spread=self.max_spread)
+        return ensemble, training, discovery

@@ -4,7 +4,9 @@ All E members live in one tensor per layer, W of shape (E, in, out), so a forwar
 pass over every member is one ``baddbmm`` per layer (as in the authors'
 ``ParallelizedLayer``). The network sees standardised inputs (s, a) and predicts
 mean and log-std of the standardised Δs; the normaliser statistics are buffers
-refitted by :func:`daqd.models.training.train` on the whole replay buffer.
+refitted by :func:`daqd.models.training.train` on the whole replay buffer. What the
+inputs and outputs are (the recorded state and its change, or the heading-frame state
+and pose change) is the config's ``state`` (:mod:`daqd.models.frames`).
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ import torch
 import torch.nn.functional as F
 
 from daqd.models.config import EnsembleConfig, config_from_state, config_state
+from daqd.models.frames import representation
 from daqd.trajectory import ACTION_DIM, STATE_DIM
 
+#: inputs of the authors' model (state and action)
 IN_DIM = STATE_DIM + ACTION_DIM
 # the authors' fit_input_stats: near-constant columns are left unscaled
 MIN_STD = 1e-12
@@ -32,17 +36,19 @@ class ProbabilisticEnsemble(torch.nn.Module):
         super().__init__()
         self.config = config
         generator = torch.Generator().manual_seed(int(seed))
-        sizes = (IN_DIM, *config.hidden, 2 * STATE_DIM)
+        self.representation = representation(config.state)
+        self.in_dim, self.out_dim = self.representation.in_dim, self.representation.out_dim
+        sizes = (self.in_dim, *config.hidden, 2 * self.out_dim)
         E = config.members
         self.weights = torch.nn.ParameterList(
             [torch.nn.Parameter(_init_weight(E, i, o, generator)) for i, o in zip(sizes[:-1], sizes[1:])]
         )
         # (E, 1, out) so baddbmm broadcasts the bias over the batch
         self.biases = torch.nn.ParameterList([torch.nn.Parameter(torch.zeros(E, 1, o)) for o in sizes[1:]])
-        self.register_buffer("input_mean", torch.zeros(IN_DIM))
-        self.register_buffer("input_std", torch.ones(IN_DIM))
-        self.register_buffer("target_mean", torch.zeros(STATE_DIM))
-        self.register_buffer("target_std", torch.ones(STATE_DIM))
+        self.register_buffer("input_mean", torch.zeros(self.in_dim))
+        self.register_buffer("input_std", torch.ones(self.in_dim))
+        self.register_buffer("target_mean", torch.zeros(self.out_dim))
+        self.register_buffer("target_std", torch.ones(self.out_dim))
 
     @property
     def members(self) -> int:
@@ -78,14 +84,15 @@ class ProbabilisticEnsemble(torch.nn.Module):
     # --- forward --------------------------------------------------------
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Standardised inputs (E, B, 66) -> mean, log-std (E, B, 48) of standardised Δs."""
+        """Standardised inputs (E, B, in_dim) -> mean, log-std (E, B, out_dim) of the
+        standardised targets (Δs for the authors' state)."""
         h = x
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(self.layers()):
             h = torch.baddbmm(b, h, w)
             if i < last:
                 h = F.relu(h)
-        mean, logstd = h[..., :STATE_DIM], h[..., STATE_DIM:]
+        mean, logstd = h[..., :self.out_dim], h[..., self.out_dim:]
         hi, lo = self.config.logstd_max, self.config.logstd_min
         logstd = hi - F.softplus(hi - logstd)
         logstd = lo + F.softplus(logstd - lo)
@@ -109,7 +116,11 @@ class ProbabilisticEnsemble(torch.nn.Module):
         return mean * self.target_std + self.target_mean
 
     def step(self, s, a) -> torch.Tensor:
-        """Next states (E, B, 48): every member propagates its own mean, no sampling."""
+        """Next states (E, B, 48): every member propagates its own mean, no sampling.
+        The authors' state only (a heading-frame model is rolled out by
+        :func:`daqd.models.imagination.imagine`, which integrates the pose)."""
+        if self.config.state != "authors":
+            raise ValueError(f"step() takes the recorded state; this model's state is {self.config.state!r}")
         s = torch.as_tensor(s, dtype=torch.float32)
         return s + self.predict_delta(s, a)
 
@@ -145,14 +156,19 @@ class ProbabilisticEnsemble(torch.nn.Module):
         return model
 
     def architecture(self) -> dict:
-        sizes = [IN_DIM, *self.config.hidden, 2 * STATE_DIM]
+        sizes = [self.in_dim, *self.config.hidden, 2 * self.out_dim]
         return {
             "type": "probabilistic_ensemble",
             "members": self.members,
             "layer_sizes": sizes,
             "activation": "relu",
-            "inputs": "standardised (s 48, a 18)",
-            "outputs": "mean and log-std of standardised delta s (48 + 48)",
+            "state": self.config.state,
+            "inputs": ("standardised (s 48, a 18)" if self.config.state == "authors"
+                       else "standardised (heading-frame features 46, a 18)"),
+            "outputs": (f"mean and log-std of standardised delta s ({self.out_dim} + {self.out_dim})"
+                        if self.config.state == "authors" else
+                        f"mean and log-std of the standardised feature change and heading-frame pose change "
+                        f"({self.out_dim} + {self.out_dim})"),
             "logstd_bounds": [self.config.logstd_min, self.config.logstd_max],
             "weight_decay": list(self.config.weight_decay),
             "parameters": int(sum(p.numel() for p in self.parameters())),

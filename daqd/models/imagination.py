@@ -21,11 +21,11 @@ import torch
 
 from daqd.hexapod.controller import targets_batch
 from daqd.models.ensemble import ProbabilisticEnsemble
-from daqd.trajectory import STATE_DIM, T, Trajectory
+from daqd.trajectory import POS, STATE_DIM, T, Trajectory
 
 
 def folded_layers(model: ProbabilisticEnsemble) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """(W, b) per layer mapping physical (s, a) to the physical mean Δs."""
+    """(W, b) per layer mapping physical inputs to the physical mean targets (Δs)."""
     layers = [(w.detach(), b.detach()) for w, b in model.layers()]
     w0, b0 = layers[0]
     inv = 1.0 / model.input_std
@@ -33,9 +33,20 @@ def folded_layers(model: ProbabilisticEnsemble) -> list[tuple[torch.Tensor, torc
     b0f = b0 - torch.matmul(model.input_mean * inv, w0).unsqueeze(1)
     layers[0] = (w0f, b0f)
     wl, bl = layers[-1]
-    scale = model.target_std
-    layers[-1] = (wl[..., :STATE_DIM] * scale, bl[..., :STATE_DIM] * scale + model.target_mean)
+    scale, out = model.target_std, model.out_dim
+    layers[-1] = (wl[..., :out] * scale, bl[..., :out] * scale + model.target_mean)
     return [(w.contiguous(), b.contiguous()) for w, b in layers]
+
+
+def _mlp(layers, x, hidden, out) -> None:
+    """One forward pass of every member into preallocated buffers: ``baddbmm`` per layer."""
+    h = x
+    for (w, bias), buf in zip(layers[:-1], hidden):
+        torch.baddbmm(bias, h, w, out=buf)
+        buf.relu_()
+        h = buf
+    w_out, b_out = layers[-1]
+    torch.baddbmm(b_out, h, w_out, out=out)
 
 
 def _rollout(layers, start: torch.Tensor, actions: torch.Tensor, states: torch.Tensor) -> None:
@@ -48,17 +59,44 @@ def _rollout(layers, start: torch.Tensor, actions: torch.Tensor, states: torch.T
     a = x[..., STATE_DIM:]
     s.copy_(start)
     states[:, :, 0] = start
-    (w_out, b_out) = layers[-1]
     for t in range(actions.shape[1]):
         a.copy_(actions[:, t])  # the same open-loop action for every member
-        h = x
-        for (w, bias), buf in zip(layers[:-1], hidden):
-            torch.baddbmm(bias, h, w, out=buf)
-            buf.relu_()
-            h = buf
-        torch.baddbmm(b_out, h, w_out, out=delta)
+        _mlp(layers, x, hidden, delta)
         s.add_(delta)
         states[:, :, t + 1] = s
+
+
+def _rollout_heading(layers, start: np.ndarray, actions: torch.Tensor, states: torch.Tensor) -> None:
+    """As :func:`_rollout` for a heading-frame model: the features step by their
+    predicted change, the world pose by the heading-frame displacement turned by the
+    current (unwrapped) yaw; then the 48-D states are rebuilt from both."""
+    from daqd.models.frames import FEATURES, heading_features, heading_states
+
+    E, b = states.shape[:2]
+    steps = actions.shape[1]
+    feats0, yaw0 = heading_features(start[None])
+    x = torch.empty(E, b, layers[0][0].shape[1])
+    hidden = [torch.empty(E, b, w.shape[2]) for w, _ in layers[:-1]]
+    delta = torch.empty(E, b, layers[-1][0].shape[2])
+    u, a = x[..., :FEATURES], x[..., FEATURES:]
+    u.copy_(torch.from_numpy(feats0[0].astype(np.float32)))
+    feats = torch.empty(E, b, steps + 1, FEATURES)
+    # the pose in float64: 300 small steps, summed
+    pose = np.empty((E, b, steps + 1, 3))
+    pose[:, :, 0] = [float(start[3]), float(start[4]), float(yaw0[0])]
+    feats[:, :, 0] = u
+    for t in range(steps):
+        a.copy_(actions[:, t])
+        _mlp(layers, x, hidden, delta)
+        u.add_(delta[..., :FEATURES])
+        feats[:, :, t + 1] = u
+        d = delta[..., FEATURES:].numpy().astype(np.float64)
+        yaw = pose[:, :, t, 2]
+        c, sn = np.cos(yaw), np.sin(yaw)
+        pose[:, :, t + 1, 0] = pose[:, :, t, 0] + c * d[..., 0] - sn * d[..., 1]
+        pose[:, :, t + 1, 1] = pose[:, :, t, 1] + sn * d[..., 0] + c * d[..., 1]
+        pose[:, :, t + 1, 2] = yaw + d[..., 2]
+    states.copy_(torch.from_numpy(heading_states(feats.numpy(), pose).astype(np.float32)))
 
 
 def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None = None) -> Trajectory:
@@ -82,7 +120,11 @@ def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None
             raise ValueError(f"start_state must have shape ({STATE_DIM},), got {tuple(start.shape)}")
         acts = torch.from_numpy(actions)
         for lo in range(0, B, chunk):
-            _rollout(layers, start, acts[lo : lo + chunk], states[:, lo : lo + chunk])
+            if model.config.state == "heading":
+                _rollout_heading(layers, np.asarray(start_state, np.float64), acts[lo : lo + chunk],
+                                 states[:, lo : lo + chunk])
+            else:
+                _rollout(layers, start, acts[lo : lo + chunk], states[:, lo : lo + chunk])
     return Trajectory(states.numpy(), np.broadcast_to(actions, (E, *actions.shape)))
 
 
@@ -102,8 +144,15 @@ def aggregate(trajectory: Trajectory, task, mode: str = "member0") -> tuple[np.n
     return task.descriptor(states), task.fitness(states)
 
 
-def disagreement(trajectory: Trajectory) -> np.ndarray:
-    """(B,) mean over state dims of the mean |s_a − s_b| over member pairs at the final step."""
+def disagreement(trajectory: Trajectory, kind: str = "state") -> np.ndarray:
+    """(B,) uncertainty of each imagined skill: ``state``, the mean over state dims of the
+    mean |s_a − s_b| over member pairs at the final step (the authors'); ``position``, the
+    mean distance (m) of the members' final (x, y) from their mean."""
+    if kind == "position":
+        xy = trajectory.final[..., POS][..., :2]  # (E, B, 2)
+        return np.linalg.norm(xy - xy.mean(axis=0), axis=-1).mean(axis=0)
+    if kind != "state":
+        raise ValueError(f"disagreement kind must be 'state' or 'position', got {kind!r}")
     final = trajectory.final  # (E, B, 48)
     pairs = list(combinations(range(final.shape[0]), 2))
     if not pairs:

@@ -37,6 +37,8 @@ class ReplayBuffer:
         self._next = 0  # slot the next transition goes to
         self._size = 0
         self.transitions_seen = 0
+        #: transitions per episode of add_episodes (0 while unknown): a holdout of whole episodes needs it
+        self.episode_length = 0
         #: None, or the episode batches added since the journal was last taken
         self._journal: list[dict] | None = None
         self._by_reference = False
@@ -76,7 +78,12 @@ class ReplayBuffer:
             raise ValueError(f"episodes need states (B, T+1, S) and actions (B, T, A), got {states.shape} "
                              f"and {actions.shape}")
         b = len(actions)
+        if b and self.episode_length and actions.shape[1] != self.episode_length:
+            raise ValueError(f"episodes of {actions.shape[1]} transitions added to a buffer of "
+                             f"{self.episode_length}-transition episodes")
         self._add(*_transitions(states, actions))
+        if b:
+            self.episode_length = int(actions.shape[1])
         if self._journal is None or b == 0:
             return
         if genotypes is None or len(genotypes) != b:
@@ -157,6 +164,7 @@ class ReplayBuffer:
             "capacity": np.int64(self.capacity),
             "transitions_seen": np.int64(self.transitions_seen),
             "size": np.int64(self._size),
+            "episode_length": np.int64(self.episode_length),
         }
         if self._by_reference:
             return header
@@ -182,6 +190,7 @@ class ReplayBuffer:
                                  "load it with its stored episodes (daqd.checkpoint)")
             buffer = cls._from_episodes(state)
         buffer.transitions_seen = int(state["transitions_seen"])
+        buffer.episode_length = int(state.get("episode_length", buffer.episode_length))
         return buffer
 
     @classmethod
@@ -202,4 +211,5 @@ class ReplayBuffer:
             buffer._add(*(x[cut:] for x in flat))
         if len(buffer) != size:
             raise ValueError(f"rebuilt replay ring holds {len(buffer)} transitions, expected {size}")
+        buffer.episode_length = int(t)
         return buffer

@@ -142,7 +142,7 @@ class DynamicsSurrogate:
     def predict(self, genotypes):
         trajectory = imagine(self.model, genotypes, self.start_state, self.chunk)
         descriptors, fitness = aggregate(trajectory, self.task, self.aggregate)
-        return descriptors, fitness, disagreement(trajectory)
+        return descriptors, fitness, disagreement(trajectory, self.model.config.disagreement)
 
     def observe(self, genotypes, trajectory: Trajectory, descriptors=None, fitness=None) -> None:
         # whole episodes (the same transitions as trajectory.transitions()), so an

@@ -1,7 +1,8 @@
 """Fitting the ensemble on the replay buffer, as the authors' MBRLTrainer.train_from_buffer.
 
-Every call refits the normaliser on the whole buffer, splits off a holdout set,
-and runs bootstrapped minibatch epochs until the holdout loss stops improving.
+Every call refits the normaliser on the whole buffer, splits off a holdout set
+(random transitions as the authors, or whole episodes), and runs bootstrapped
+minibatch epochs until the holdout loss stops improving.
 The model and its optimiser persist between calls (warm start), as in the
 authors' code, which never re-initialises the model.
 
@@ -104,6 +105,26 @@ def holdout_split(n: int, config: TrainingConfig) -> int:
     return max(int((1.0 - config.holdout_fraction) * n), n - config.holdout_max)
 
 
+def episode_split(n: int, episode_length: int, config: TrainingConfig,
+                  rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Train and holdout rows of ``n`` transitions stored oldest first in whole episodes
+    of ``episode_length`` (a ring that wrapped may start with part of one, which then
+    counts as an episode of its own): the holdout is whole episodes, as many as
+    ``holdout_split`` leaves out in transitions (at least one, never all)."""
+    # episodes counted from the newest end, so that only the oldest can be partial
+    episode = (n - 1 - np.arange(n)) // episode_length
+    n_episodes = int(episode[0]) + 1
+    if n_episodes < 2:
+        raise ValueError(f"a holdout of whole episodes needs at least 2 episodes, the buffer has {n_episodes}")
+    n_out = min(max(1, round((n - holdout_split(n, config)) / episode_length)), n_episodes - 1)
+    held = np.zeros(n_episodes, bool)
+    held[rng.permutation(n_episodes)[:n_out]] = True
+    rows = held[episode]
+    # the training rows in a random order, as the transition split's (the bootstrap samples them)
+    train_rows = np.flatnonzero(~rows)
+    return torch.from_numpy(train_rows[rng.permutation(len(train_rows))]), torch.from_numpy(np.flatnonzero(rows))
+
+
 def train(
     model: ProbabilisticEnsemble,
     optimizer: torch.optim.Optimizer,
@@ -115,18 +136,24 @@ def train(
     n = len(s)
     if n < 2:
         raise ValueError(f"training needs at least 2 transitions, the buffer has {n}")
-    inputs = np.concatenate([s, a], axis=1)
-    deltas = s1 - s
-    del a, s1
+    inputs = model.representation.inputs(s, a)
+    deltas = model.representation.targets(s, s1)
+    del s, a, s1
     model.fit_normaliser(inputs, deltas)
     with torch.no_grad():
         x = model.normalise_inputs(torch.from_numpy(inputs))
         y = model.normalise_targets(torch.from_numpy(deltas))
     del inputs, deltas
 
-    perm = torch.from_numpy(rng.permutation(n))
-    n_train = holdout_split(n, config)
-    train_rows, test_rows = perm[:n_train], perm[n_train:]
+    if config.holdout_split == "episode":
+        if not buffer.episode_length:
+            raise ValueError("a holdout of whole episodes needs a buffer filled with add_episodes")
+        train_rows, test_rows = episode_split(n, buffer.episode_length, config, rng)
+    else:
+        perm = torch.from_numpy(rng.permutation(n))
+        n_train = holdout_split(n, config)
+        train_rows, test_rows = perm[:n_train], perm[n_train:]
+    n_train = len(train_rows)
     E = model.members
     x_test = x[test_rows].expand(E, -1, -1)
     y_test = y[test_rows].expand(E, -1, -1)

@@ -73,6 +73,10 @@ class DiscoveryConfig:
                    "(false: spend one ordinary QD generation instead)")
     aggregate: Literal["member0", "mean"] = param(
         "member0", doc="imagined descriptor/fitness: member 0's trajectory (authors) or the members' mean")
+    max_spread: float | None = param(
+        None, gt=0, doc="imagination adds no skill whose members' final positions spread more than this "
+                        "many l (needs ensemble.disagreement: position and the omni task); null = no limit "
+                        "(the authors)")
 
     def __post_init__(self):
         check_bounds(self, "discovery")

@@ -82,6 +82,9 @@ class ImaginationEmitter:
     into the imagined archive (also those replaced later in imagination: the
     authors evaluate them all), with the surrogate's predictions.
 
+    With ``max_disagreement``, an imagined skill more uncertain than that is not offered
+    to the imagined archive.
+
     When nothing was accepted it proposes an ordinary generation of ``fallback``
     (source "variation"), unless ``stop_on_empty`` (the paper's stopping rule),
     when it proposes nothing and the loop ends the run.
@@ -94,6 +97,8 @@ class ImaginationEmitter:
     #: None: no cap (the authors' code)
     max_generations: int | None = 1000
     stop_on_empty: bool = False
+    #: None, or the largest disagreement an imagined skill may have to be added
+    max_disagreement: float | None = None
 
     def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
         imagined = archive.copy()
@@ -103,7 +108,13 @@ class ImaginationEmitter:
         while n_added < self.min_additions and generations < cap:
             offspring = self.variation.ask(imagined, self.batch_size, rng).genotypes
             desc, fit, dis = self.surrogate.predict(offspring)
-            status = imagined.add(offspring, desc, fit, extra={"disagreement": dis[:, None]})
+            if self.max_disagreement is None:
+                status = imagined.add(offspring, desc, fit, extra={"disagreement": dis[:, None]})
+            else:  # too uncertain to be believed: offered to nothing
+                sure = dis <= self.max_disagreement
+                status = np.zeros(len(offspring), np.int8)
+                status[sure] = imagined.add(offspring[sure], desc[sure], fit[sure],
+                                            extra={"disagreement": dis[sure, None]})
             keep = status > 0
             accepted.append(offspring[keep])
             predicted.append((desc[keep], fit[keep], dis[keep]))

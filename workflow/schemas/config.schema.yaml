@@ -7,10 +7,10 @@ $schema: https://json-schema.org/draft/2020-12/schema
 title: daqd workflow configuration
 description: 'config.yaml merged with any --configfile. Every mapping is closed (additionalProperties:
   false) so that a misspelt key stops the workflow with a message naming it. Keys that a stage passes
-  to the daqd CLI (sim, grid, discovery, ensemble, training, direct, tasks.*.archive, navigation.trial)
+  to the daqd CLI (sim, grid, discovery, ensemble, training, direct, invariant, tasks.*.archive, navigation.trial)
   are generated from the typed configs of the package, with their ranges and defaults; keys left out take
   the package''s (paper) defaults, and so do the sections that are not required (ensemble, training, direct,
-  grid, render) when absent.'
+  invariant, grid, render) when absent.'
 type: object
 additionalProperties: false
 required:
@@ -85,9 +85,9 @@ $defs:
         - world
         default: body
   archive:
-    description: 'ArchiveConfig of daqd.qd.archive (read by random, qd, mqd, daqd; the unstructured archive,
-      per task). ``l``: novelty distance in descriptor units (0.015 = 4.5 cm for omni); ``eps``: tolerance
-      of the crowding and dominance tests; ``k``: neighbours in the novelty score.'
+    description: 'ArchiveConfig of daqd.qd.archive (read by random, qd, mqd, daqd, daqd-inv; the unstructured
+      archive, per task). ``l``: novelty distance in descriptor units (0.015 = 4.5 cm for omni); ``eps``:
+      tolerance of the crowding and dominance tests; ``k``: neighbours in the novelty score.'
     type: object
     additionalProperties: false
     properties:
@@ -178,9 +178,17 @@ $defs:
         - member0
         - mean
         default: member0
+      max_spread:
+        description: 'imagination adds no skill whose members'' final positions spread more than this
+          many l (needs ensemble.disagreement: position and the omni task); null = no limit (the authors)'
+        oneOf:
+        - type: number
+          exclusiveMinimum: 0
+        - type: 'null'
+        default: null
   ensemble:
-    description: 'EnsembleConfig of daqd.models.config (read by daqd). DA-QD''s dynamics model: a probabilistic
-      ensemble of the state change.'
+    description: 'EnsembleConfig of daqd.models.config (read by daqd, daqd-inv). DA-QD''s dynamics model:
+      a probabilistic ensemble of the state change.'
     type: object
     additionalProperties: false
     properties:
@@ -218,9 +226,25 @@ $defs:
         - 2.5e-05
         - 5.0e-05
         - 7.5e-05
+      state:
+        description: 'what the model sees: the recorded 48-D state and its change (authors), or the state
+          in the robot''s heading frame without x, y and yaw, the pose integrated in the rollout (heading;
+          daqd/models/frames.py)'
+        enum:
+        - authors
+        - heading
+        default: authors
+      disagreement:
+        description: 'a skill''s uncertainty: the members'' mean |gap| over the 48 final state dimensions
+          (state, the authors''), or the mean distance (m) of the members'' final (x, y) from their mean
+          (position)'
+        enum:
+        - state
+        - position
+        default: state
   training:
-    description: TrainingConfig of daqd.models.config (read by daqd). How and when DA-QD's dynamics ensemble
-      is trained.
+    description: TrainingConfig of daqd.models.config (read by daqd, daqd-inv). How and when DA-QD's dynamics
+      ensemble is trained.
     type: object
     additionalProperties: false
     properties:
@@ -260,6 +284,13 @@ $defs:
         type: integer
         minimum: 1
         default: 100000
+      holdout_split:
+        description: 'the early-stopping holdout: random transitions (the authors''), or whole episodes,
+          so that a held-out skill is one the model never saw a step of'
+        enum:
+        - transition
+        - episode
+        default: transition
       train_every_iterations:
         description: train when the iteration is a multiple of this ...
         type: integer
@@ -322,6 +353,45 @@ $defs:
         type: integer
         minimum: 0
         default: 500
+  invariant:
+    description: 'InvariantConfig of daqd.models.config (read by daqd-inv). DA-QD (invariant model), our
+      departure from the paper: what it changes in the authors'' DA-QD, one switch per element (each false:
+      the shared section''s value).'
+    type: object
+    additionalProperties: false
+    properties:
+      heading_state:
+        description: 'the model''s state in the robot''s heading frame, without x, y and yaw (ensemble.state:
+          heading)'
+        type: boolean
+        default: true
+      holdout_by_episode:
+        description: 'the early-stopping holdout of whole episodes (training.holdout_split: episode)'
+        type: boolean
+        default: true
+      max_steps:
+        description: gradient-step cap per training call, so that early stopping ends every call (the
+          authors' cap; training.max_steps is DA-QD's)
+        type: integer
+        minimum: 1
+        default: 100000
+      mean_of_members:
+        description: 'imagined skills scored on the members'' mean trajectory (discovery.aggregate: mean)'
+        type: boolean
+        default: true
+      position_disagreement:
+        description: 'uncertainty = spread of the members'' final positions, also for Table I''s few-shot
+          choice (ensemble.disagreement: position)'
+        type: boolean
+        default: true
+      max_spread:
+        description: imagination adds no skill whose members' final positions spread more than this many
+          l; null = no limit
+        oneOf:
+        - type: number
+          exclusiveMinimum: 0
+        - type: 'null'
+        default: 2.0
   navigation_trial:
     description: 'NavigationConfig of daqd.navigation.rte. One RTE navigation trial: maze, action cap,
       damage, world, GP and planner. Without damage and world (the workflow''s navigation.damages / navigation.worlds,
@@ -538,6 +608,8 @@ properties:
     $ref: '#/$defs/training'
   direct:
     $ref: '#/$defs/direct'
+  invariant:
+    $ref: '#/$defs/invariant'
   sample_efficiency:
     description: Fig. 3 (omni task)
     type: object
@@ -557,6 +629,7 @@ properties:
           - qd
           - mqd
           - daqd
+          - daqd-inv
           - map-elites
       budget:
         description: real evaluations per algorithm (each one in `algorithms` needs its budget)
@@ -570,6 +643,8 @@ properties:
           mqd:
             $ref: '#/$defs/pos_int'
           daqd:
+            $ref: '#/$defs/pos_int'
+          daqd-inv:
             $ref: '#/$defs/pos_int'
           map-elites:
             $ref: '#/$defs/pos_int'
@@ -586,6 +661,7 @@ properties:
             - qd
             - mqd
             - daqd
+            - daqd-inv
             - map-elites
           seed:
             $ref: '#/$defs/nonneg_int'

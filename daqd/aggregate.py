@@ -22,6 +22,17 @@ PAPER_TABLE1 = {
     "DA-QD (0-shot)": (1, 0.16, None, None),
 }
 
+#: what each table's writer writes beside its CSV: a suffix replacing the CSV's, or one
+#: appended to its stem
+COMPANIONS = {"table1": ("_long.csv", ".md"), "sample-efficiency": ("_final.csv", ".md"),
+              "sample-efficiency-ratio": (".md",), "navigation": (".md",)}
+
+
+def written_files(table: str, out) -> list[Path]:
+    """Every file ``daqd aggregate TABLE --out OUT`` writes, OUT first."""
+    out = Path(out)
+    return [out] + [out.with_suffix(s) if s.startswith(".") else out.with_name(out.stem + s) for s in COMPANIONS[table]]
+
 
 def _run_row(path) -> tuple[int, dict]:
     """(seed, Table I values) of a forward QD run file."""

@@ -146,12 +146,55 @@ def check_output(path, flag: str = "--out") -> Path:
     return path
 
 
+def _identity(path) -> tuple[str, tuple[int, int] | None]:
+    """A file's resolved path (symlinks followed) and, where it exists, its device and
+    inode (a hard link has another path but the same inode)."""
+    real = os.path.realpath(path)
+    try:
+        st = os.stat(real)
+    except OSError:
+        return real, None
+    return real, (st.st_dev, st.st_ino)
+
+
+def check_distinct(inputs, outputs, folders=()) -> None:
+    """Refuse, before any compute, an output that is an input or another output of
+    the same command, or an input inside an output folder (which is emptied): each of
+    ``inputs``, ``outputs`` and ``folders`` is a list of (what, path), ``what``
+    naming the path in the error (``--out``, ``the checkpoint of --out``); None
+    paths are skipped."""
+    from daqd.config import ConfigError
+
+    def same(a, b) -> bool:
+        return a[0] == b[0] or (a[1] is not None and a[1] == b[1])
+
+    inputs = [(what, path, _identity(path)) for what, path in inputs if path is not None]
+    outputs = [(what, path, _identity(path)) for what, path in outputs if path is not None]
+    for i, (what, path, ident) in enumerate(outputs):
+        for other, other_path, other_ident in inputs + outputs[:i]:
+            if same(ident, other_ident):
+                raise ConfigError(f"{what} {path} is the same file as {other} {other_path}: "
+                                  "an output may not overwrite an input or another output; give another name")
+    for what, path in folders:
+        if path is None:
+            continue
+        folder = os.path.realpath(path)
+        for other, other_path, (real, _) in inputs:
+            if real == folder or real.startswith(folder.rstrip(os.sep) + os.sep):
+                raise ConfigError(f"{other} {other_path} lies in {what} {path}, which is replaced as a whole: "
+                                  "move it out or give another folder")
+
+
 def _add_config_options(p):
     p.add_argument("--config", metavar="FILE", help="YAML or JSON file with the stage's hyperparameters")
     p.add_argument(
         "--config-json", metavar="JSON",
         help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors",
     )
+
+
+def _config_inputs(args) -> list:
+    return [("--config", getattr(args, "config", None))]
 
 
 def _threads(n: int):
@@ -184,6 +227,16 @@ def cmd_discover(args):
         checkpoint_every_s=args.checkpoint_every,
     )
     print(args.out)
+
+
+def _discover_files(args):
+    from daqd.checkpoint import store_path
+    from daqd.experiment import checkpoint_path
+
+    ckpt = checkpoint_path(args.out)
+    outputs = [("--out", args.out), ("--model-out", args.model_out), ("the checkpoint of --out", ckpt),
+               ("the checkpoint's episode store", store_path(ckpt))]
+    return [("--budget-from", args.budget_from), *_config_inputs(args)], outputs
 
 
 def _algorithm_help() -> str:
@@ -223,7 +276,7 @@ def _add_discover(sub):
                    help="seconds between resume checkpoints (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_config_options(p)
-    p.set_defaults(func=cmd_discover)
+    p.set_defaults(func=cmd_discover, files=_discover_files)
 
 
 # --- transfer ---------------------------------------------------------------------
@@ -256,7 +309,8 @@ def _add_transfer(sub):
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_transfer)
+    p.set_defaults(func=cmd_transfer, files=lambda args: (
+        [("--model", args.model), *_config_inputs(args)], [("--out", args.out)]))
 
 
 # --- navigate ---------------------------------------------------------------------
@@ -286,10 +340,34 @@ def _add_navigate(sub):
     p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_navigate)
+    p.set_defaults(func=cmd_navigate, files=lambda args: (
+        [("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)], [("--out", args.out)]))
 
 
 # --- aggregate / plot -------------------------------------------------------------
+
+
+def _spec_file(spec):
+    """The file of ``RUN.h5[:EVALS]``."""
+    from daqd.h5 import parse_spec
+
+    return None if spec is None else parse_spec(spec)[0]
+
+
+def _each(flag: str, paths) -> list:
+    return [(flag, p) for p in paths or ()]
+
+
+def _aggregate_files(args):
+    from daqd.aggregate import written_files
+
+    if args.table == "table1":
+        inputs = _each("--transfer", args.transfer) + _each("--qd-equivalent", args.qd_equivalent) + \
+            _each("--qd-upper", args.qd_upper)
+    else:
+        inputs = _each("--" + TABLES[args.table][1], getattr(args, TABLES[args.table][1]))
+    out, *beside = written_files(args.table, args.out)
+    return inputs, [("--out", out)] + [("the table written beside --out", p) for p in beside]
 
 
 #: table -> (writer in daqd.aggregate, the option naming its inputs); Table I apart
@@ -332,7 +410,7 @@ def _add_aggregate(sub):
     a = t.add_parser("navigation", help="one row per navigation trial (also writes .md: Fig. 5 as a table)")
     a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
     a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_aggregate)
+    p.set_defaults(func=cmd_aggregate, files=_aggregate_files)
 
 
 #: figure -> (function in daqd.plots, the option naming its input)
@@ -347,6 +425,13 @@ def cmd_plot(args):
     draw, source = FIGURES[args.figure]
     getattr(plots, draw)(getattr(args, source), args.out)
     print(args.out)
+
+
+def _plot_files(args):
+    source = FIGURES[args.figure][1]
+    paths = getattr(args, source)
+    paths = [_spec_file(p) for p in (paths if isinstance(paths, list) else [paths])]
+    return _each("--" + source, paths), [("--out", args.out)]
 
 
 def _add_plot(sub):
@@ -368,7 +453,7 @@ def _add_plot(sub):
     a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
     a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")
     a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_plot)
+    p.set_defaults(func=cmd_plot, files=_plot_files)
 
 
 # --- inspect ----------------------------------------------------------------------
@@ -442,7 +527,9 @@ def _add_render(sub):
                    help="with a trial file: the repertoire it ran with, to draw the GP's predictions")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_render)
+    p.set_defaults(func=cmd_render, files=lambda args: (
+        [("FILE", _spec_file(args.file)), ("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)],
+        [("--out", args.out)]))
 
 
 # --- reference --------------------------------------------------------------------
@@ -484,7 +571,9 @@ def _add_reference(sub):
     p.add_argument("--readme", metavar="FILE",
                    help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
                         "and '<!-- end reference table -->' (checked before anything is written)")
-    p.set_defaults(func=cmd_reference)
+    p.set_defaults(func=cmd_reference, files=lambda args: (
+        [*_each("--config", args.config), ("--readme", args.readme), ("--benchmarks", args.benchmarks)],
+        [], [("--out", args.folder)]))
 
 
 # --- bench ------------------------------------------------------------------------
@@ -550,6 +639,8 @@ def main(argv=None):
         for flag in ("out", "model_out"):
             if getattr(args, flag, None):
                 check_output(args.out if flag == "out" else args.model_out, "--" + flag.replace("_", "-"))
+        if hasattr(args, "files"):
+            check_distinct(*args.files(args))
         args.func(args)
     except (ConfigError, FormatError, OSError, ValueError, KeyError, RuntimeError, TypeError) as e:
         if debug:

@@ -253,3 +253,98 @@ def test_workers_stop_soon_after_their_parent_is_killed(tmp_path):
     else:
         os.kill(worker, signal.SIGKILL)
         raise AssertionError("the worker kept computing after its parent died")
+
+
+# -- no output may be an input or another output of the same command ------------------------
+
+#: (argv with {tmp}-relative names, the two names the refusal must give); every input named
+#: here exists (a text file, so that a command which got past the check would fail otherwise)
+SAME_FILE = {
+    "discover-out-is-model-out": (["discover", "--algo", "daqd", "--budget", "10", "--out", "x.h5",
+                                   "--model-out", "x.h5"], ("--model-out", "--out")),
+    "discover-model-out-is-checkpoint": (["discover", "--algo", "daqd", "--budget", "10", "--out", "r.h5",
+                                          "--model-out", "r.ckpt.h5"], ("--model-out", "checkpoint of --out")),
+    "discover-model-out-is-episode-store": (["discover", "--algo", "daqd", "--budget", "10", "--out", "r.h5",
+                                             "--model-out", "r.ckpt.episodes.h5"], ("--model-out", "episode store")),
+    "discover-out-is-budget-from": (["discover", "--algo", "qd", "--budget-from", "t.h5", "--out", "t.h5"],
+                                    ("--out", "--budget-from")),
+    "discover-out-is-config": (["discover", "--algo", "qd", "--budget", "10", "--config", "c.yaml", "--out", "c.yaml"],
+                               ("--out", "--config")),
+    "transfer": (["transfer", "--model", "m.h5", "--imagined", "10", "--out", "m.h5"], ("--out", "--model")),
+    "navigate": (["navigate", "--repertoire", "c.h5:50", "--out", "c.h5"], ("--out", "--repertoire")),
+    "table1": (["aggregate", "table1", "--transfer", "t.h5", "--qd-equivalent", "e.h5", "--qd-upper", "u.h5",
+                "--out", "t.h5"], ("--out", "--transfer")),
+    "table1-long-is-an-input": (["aggregate", "table1", "--transfer", "t.h5", "--qd-equivalent", "e.h5", "--qd-upper",
+                                 "tab_long.csv", "--out", "tab.csv"], ("beside --out", "--qd-upper")),
+    "sample-efficiency": (["aggregate", "sample-efficiency", "--runs", "a.h5", "b.h5", "--out", "b.h5"],
+                          ("--out", "--runs")),
+    "sample-efficiency-md-is-out": (["aggregate", "sample-efficiency", "--runs", "a.h5", "--out", "se.md"],
+                                    ("beside --out", "--out")),
+    "ratio": (["aggregate", "sample-efficiency-ratio", "--runs", "a.h5", "--out", "a.h5"], ("--out", "--runs")),
+    "navigation": (["aggregate", "navigation", "--trials", "t.h5", "--out", "t.h5"], ("--out", "--trials")),
+    "plot-sample-efficiency": (["plot", "sample-efficiency", "--csv", "s.csv", "--out", "s.csv"], ("--out", "--csv")),
+    "plot-repertoire": (["plot", "repertoire", "--run", "r.h5:10", "--out", "r.h5"], ("--out", "--run")),
+    "plot-navigation": (["plot", "navigation", "--csv", "n.csv", "--out", "n.csv"], ("--out", "--csv")),
+    "plot-navigation-paths": (["plot", "navigation-paths", "--csv", "n.csv", "--out", "n.csv"], ("--out", "--csv")),
+    "plot-model-accuracy": (["plot", "model-accuracy", "--runs", "a.h5", "b.h5", "--out", "b.h5"], ("--out", "--runs")),
+    "render": (["render", "r.gif", "--out", "r.gif"], ("--out", "FILE")),
+    "render-repertoire": (["render", "t.h5", "--repertoire", "r.gif:5", "--out", "r.gif"], ("--out", "--repertoire")),
+    "reference": (["reference", "--results", "res", "--config", "ref/config/c.yaml", "--out", "ref"],
+                  ("--config", "--out")),
+}
+
+
+def _in(tmp_path, argv):
+    """argv with its file names under tmp_path; every name that is not an option's value
+    meant as output (--out, --model-out) created as a small text file."""
+    outputs = {"--out", "--model-out"}
+    done, inputs = [], []
+    for i, a in enumerate(argv):
+        if (a.endswith((".h5", ".csv", ".yaml", ".gif", ".md")) or ":" in a) and not a.startswith("-"):
+            path = tmp_path / a
+            if argv[i - 1] not in outputs:
+                inputs.append(tmp_path / a.split(":")[0])
+            a = str(path)
+        elif argv[i - 1] == "--out" and argv[0] == "reference" or a == "res":
+            a = str(tmp_path / a)
+        done.append(a)
+    for path in inputs:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f"input {path.name}\n")
+    return done, inputs
+
+
+@pytest.mark.parametrize("case", list(SAME_FILE))
+def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path, capsys, case):
+    argv, named = SAME_FILE[case]
+    argv, inputs = _in(tmp_path, argv)
+    before = {p: p.read_bytes() for p in inputs}
+    listing = sorted(tmp_path.rglob("*"))
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ("same file" in err or "lies in" in err), err
+    assert all(n in err for n in named), err
+    assert {p: p.read_bytes() for p in inputs} == before  # nothing was read as a result, nor replaced
+    assert sorted(tmp_path.rglob("*")) == listing
+
+
+@pytest.mark.parametrize("link", ["hard", "symbolic"])
+def test_links_to_an_input_are_the_input(tmp_path, capsys, link):
+    trial = tmp_path / "t.h5"
+    trial.write_text("input\n")
+    alias = tmp_path / "sub" / "alias.h5"
+    alias.parent.mkdir()
+    (os.link if link == "hard" else os.symlink)(trial, alias)
+    assert main(["aggregate", "navigation", "--trials", str(trial), "--out", str(alias)]) == 2
+    err = capsys.readouterr().err
+    assert "same file" in err and str(alias) in err and str(trial) in err
+    assert trial.read_text() == "input\n"
+
+
+def test_distinct_files_pass_the_check(tmp_path):
+    from daqd.cli import check_distinct
+
+    (tmp_path / "a.h5").write_text("a")
+    check_distinct([("--runs", tmp_path / "a.h5"), ("--runs", tmp_path / "a.h5")],  # an input twice: not an output
+                   [("--out", tmp_path / "o.csv"), ("--model-out", None)], [("--out", tmp_path / "ref")])
+

@@ -271,3 +271,29 @@ def test_aggregate_command_prints_the_markdown_it_wrote(tmp_path, capsys):
     assert main(["aggregate", "sample-efficiency-ratio", "--runs", *map(str, paths), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert (tmp_path / "tables/ratio.md").read_text() in printed and "| DA-QD | QD-score | 900 |" in printed
+
+
+def test_each_table_writes_exactly_the_files_the_cli_checks(tmp_path, capsys):
+    # daqd.cli refuses an output that is an input by the names aggregate.written_files gives
+    from daqd.aggregate import written_files
+    from daqd.cli import main
+
+    runs = {a: write_run(tmp_path / f"{a}.h5", small_run(0, 400, algo=a), {}) for a in ("qd", "daqd")}
+    forward = write_run(tmp_path / "fwd.h5", small_run(0, 300, task="forward"), {})
+    transfer = tmp_path / "t.h5"
+    _fake_transfer(transfer, 0, {"DA-QD": {"evaluations": 100, "best_return": 0.1, "mean_return": 0.05,
+                                           "repertoire_size": 10}})
+    trial = tmp_path / "trial.h5"
+    summary = {"repertoire": "qd", "damage": "none", "world": "sim", "seed": 0, "success": True, "termination": "goal",
+               "actions": 7, "collisions": 0, "contacts": 0, "final_distance": 0.1, "repertoire_size": 5}
+    h5.write_file(trial, "daqd.navigation_trial", {"poses": np.zeros((1, 3))}, attrs={"summary": summary}, seed=0)
+    commands = {
+        "table1": ["--transfer", str(transfer), "--qd-equivalent", str(forward), "--qd-upper", str(forward)],
+        "sample-efficiency": ["--runs", str(runs["qd"]), str(runs["daqd"])],
+        "sample-efficiency-ratio": ["--runs", str(runs["qd"]), str(runs["daqd"])],
+        "navigation": ["--trials", str(trial)],
+    }
+    for table, args in commands.items():
+        out = tmp_path / table / "t.csv"
+        assert main(["aggregate", table, *args, "--out", str(out)]) == 0, capsys.readouterr().err
+        assert sorted(out.parent.iterdir()) == sorted(written_files(table, out)), table

@@ -5,13 +5,21 @@ A checkpoint of run file ``OUT`` is two files beside it, both format ``daqd.chec
 ``OUT.stem + ".ckpt.h5"`` (the *main file*)
     the run's state without the replay ring: archive, counters, random streams,
     metrics, snapshots, predictions, model and optimiser weights, surrogate
-    counters (pickled with the replay buffer taken *by reference*: its counters
-    only), and the model snapshots taken so far (for ``--model-out``). Rewritten in
-    full at every checkpoint, atomically (``h5.write_file``: a temporary, then
-    ``os.replace``), without gzip: at paper scale ~20 MB, mostly the ensemble and
-    its Adam moments. Its root attributes key the checkpoint (resolved config, daqd
-    version, hash of the package's sources) and say which rows of the store are
-    committed, with the SHA-256 of each batch's row checksums.
+    counters (the replay buffer taken *by reference*: its counters only), the model
+    snapshots taken so far (for ``--model-out``), and which rows of the store are
+    committed, with the SHA-256 of each batch's row checksums. No pickle: the state
+    is stored as data (:func:`encode_state`), every array a dataset under
+    ``/state`` at its path in the state (``/state/run/archive/fitness``), and
+    ``/state_spec``, a JSON description of every node (type; the value of each
+    scalar; dtype and shape of each array; the order of containers' items), so
+    loading can build nothing but None, bool, int, float, str, numpy values,
+    tensors, lists, tuples and dicts. The root attribute ``state_sha256`` is the
+    SHA-256 of the state's canonical serialization (:func:`state_digest`), checked
+    on load: a damaged or altered state is refused. Rewritten in full at every
+    checkpoint, atomically (``h5.write_file``: a temporary, then ``os.replace``),
+    without gzip: at paper scale ~20 MB, mostly the ensemble and its Adam moments.
+    Its root attributes key the checkpoint (resolved config, daqd version, hash of
+    the package's sources) and repeat the store's counters for readers.
 ``OUT.stem + ".ckpt.episodes.h5"`` (the *store*, an ``h5.RowFile``)
     every real episode once, in evaluation order: ``/episodes/genotypes`` (N, 36)
     float64, ``/episodes/states`` (N, T+1, 48) float32 (as the ring holds them),
@@ -50,9 +58,9 @@ import json
 import logging
 import math
 import os
-import pickle
 import re
 import secrets
+import sys
 import time
 import zlib
 from pathlib import Path
@@ -143,6 +151,215 @@ def remove_stale_temporaries(targets) -> list[Path]:
                 removed.append(candidate)
                 log.info("removed %s: a temporary left by process %d, which is no longer running", candidate, pid)
     return removed
+
+
+# -- the state, as datasets and a typed spec (no pickle) ------------------------------
+
+#: dtype kinds a state array or numpy scalar may have: bool, integers, floats, complex, text
+_KINDS = "biufcU"
+#: a dict key stored under its own name; any other key is stored as ``~{position}``
+_PLAIN_KEY = re.compile(r"^[A-Za-z0-9_+-][A-Za-z0-9_.+-]*$")
+
+
+def encode_state(value) -> tuple[dict, object]:
+    """``(spec, data)`` of a state: ``spec`` a JSON-ready description of every node
+    (its type; scalars' values; arrays' dtype and shape; containers' items, in order),
+    ``data`` the nested dict of arrays ``h5.write_file`` stores as groups and datasets
+    (None for a node without arrays). Types: None, bool, int, float, str, numpy
+    scalars and arrays, torch tensors (as arrays, dtype recorded), lists, tuples and
+    dicts with str, int, float, bool or None keys. Anything else is an error: a
+    checkpoint holds data, never objects that code rebuilds."""
+    if value is None:
+        return {"t": "none"}, None
+    if isinstance(value, (bool, int, float, str)) and not isinstance(value, np.generic):
+        return _plain_spec(value), None
+    if isinstance(value, np.generic):
+        dt = _checked_dtype(value.dtype)
+        return {"t": "scalar", "dtype": dt.str, "hex": value.tobytes().hex()}, None
+    torch = sys.modules.get("torch")  # never imported here: a QD run stays without torch
+    if torch is not None and isinstance(value, torch.Tensor):
+        arr = value.detach().cpu().numpy()
+        return {"t": "tensor", "dtype": str(value.dtype).removeprefix("torch."), "shape": list(arr.shape)}, \
+            _array_data(arr)
+    if isinstance(value, np.ndarray):
+        dt = _checked_dtype(value.dtype)
+        return {"t": "array", "dtype": dt.str, "shape": list(value.shape)}, _array_data(value)
+    if isinstance(value, (list, tuple)):
+        specs, data = [], {}
+        for i, item in enumerate(value):
+            spec, d = encode_state(item)
+            specs.append(spec)
+            if d is not None:
+                data[str(i)] = d
+        return {"t": type(value).__name__, "items": specs}, data
+    if isinstance(value, dict):
+        items, data = [], {}
+        for i, (key, item) in enumerate(value.items()):
+            if key is not None and not isinstance(key, (bool, int, float, str)) or isinstance(key, np.generic):
+                raise TypeError(f"checkpoint state: a dict key of type {type(key).__name__} ({key!r})")
+            name = key if isinstance(key, str) and _PLAIN_KEY.match(key) else f"~{i}"
+            spec, d = encode_state(item)
+            items.append([encode_state(key)[0], name, spec])
+            if d is not None:
+                data[name] = d
+        return {"t": "dict", "items": items}, data
+    raise TypeError(f"checkpoint state: cannot store a {type(value).__module__}.{type(value).__name__}")
+
+
+def _plain_spec(value) -> dict:
+    if isinstance(value, bool):
+        return {"t": "bool", "v": value}
+    if isinstance(value, int):
+        return {"t": "int", "v": str(value)}  # exact at any size, whatever reads the JSON
+    if isinstance(value, float):
+        return {"t": "float", "v": value.hex()}  # exact, NaN and infinities included
+    return {"t": "str", "v": value}
+
+
+def _checked_dtype(dt) -> np.dtype:
+    dt = np.dtype(dt)
+    if dt.kind not in _KINDS or dt.hasobject or dt.fields is not None or dt.subdtype is not None:
+        raise TypeError(f"checkpoint state: arrays of dtype {dt} are not stored")
+    if dt.itemsize == 0:
+        raise TypeError(f"checkpoint state: dtype {dt} has no size")
+    return dt
+
+
+def _array_data(arr: np.ndarray) -> np.ndarray:
+    """What the file stores for an array: itself; text as its UTF-32 code units, one
+    more axis (HDF5's strings would lose trailing NULs and the width)."""
+    arr = np.require(arr, requirements="C")  # (not ascontiguousarray: it makes a 0-d array 1-d)
+    if arr.dtype.kind == "U":
+        return arr.view(np.uint32).reshape(*arr.shape, arr.dtype.itemsize // 4)
+    return arr
+
+
+def decode_state(spec, data):
+    """The state that :func:`encode_state` described, from its spec and the datasets
+    read back; anything the spec does not allow, or datasets it does not name, raise
+    :class:`CheckpointError`."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("t"), str):
+        raise CheckpointError(f"not a state node: {str(spec)[:80]}")
+    t = spec["t"]
+    if t in ("none", "bool", "int", "float", "str"):
+        _expect_no_data(t, data)
+        return _plain_value(spec)
+    if t == "scalar":
+        _expect_no_data(t, data)
+        dt = _spec_dtype(spec)
+        raw = bytes.fromhex(_field(spec, "hex", str))
+        if len(raw) != dt.itemsize:
+            raise CheckpointError(f"a {dt} scalar of {len(raw)} bytes")
+        return np.frombuffer(raw, dt)[0]
+    if t in ("array", "tensor"):
+        arr = _array_value(spec, data, torch_dtype=t == "tensor")
+        if t == "array":
+            return arr
+        import torch
+
+        return torch.from_numpy(arr.copy())
+    if t in ("list", "tuple"):
+        items = _field(spec, "items", list)
+        data = _expect_children(data, [str(i) for i in range(len(items))])
+        out = [decode_state(item, data.get(str(i))) for i, item in enumerate(items)]
+        return out if t == "list" else tuple(out)
+    if t == "dict":
+        items = _field(spec, "items", list)
+        if not all(isinstance(item, list) and len(item) == 3 and isinstance(item[1], str) for item in items):
+            raise CheckpointError("a dict node whose items are not [key, name, value]")
+        data = _expect_children(data, [item[1] for item in items])
+        out = {}
+        for key_spec, name, item in items:
+            key = decode_state(key_spec, None)
+            if isinstance(key, (list, tuple, dict, np.ndarray, np.generic)) or key in out:
+                raise CheckpointError(f"a dict key {key!r} that is not a plain value, or repeated")
+            out[key] = decode_state(item, data.get(name))
+        return out
+    raise CheckpointError(f"unknown state node type {t!r}")
+
+
+def _field(spec: dict, name: str, kind):
+    value = spec.get(name)
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise CheckpointError(f"a {spec.get('t')} node whose {name!r} is {type(value).__name__}")
+    return value
+
+
+def _plain_value(spec: dict):
+    t = spec["t"]
+    try:
+        if t == "none":
+            return None
+        if t == "bool":
+            return _field(spec, "v", bool)
+        if t == "int":
+            return int(_field(spec, "v", str))
+        if t == "float":
+            return float.fromhex(_field(spec, "v", str))
+        return _field(spec, "v", str)
+    except ValueError as e:
+        raise CheckpointError(f"a {t} node: {e}") from None
+
+
+def _spec_dtype(spec: dict) -> np.dtype:
+    try:
+        return _checked_dtype(_field(spec, "dtype", str))
+    except TypeError as e:
+        raise CheckpointError(str(e)) from None
+
+
+def _array_value(spec: dict, data, torch_dtype: bool) -> np.ndarray:
+    shape = _field(spec, "shape", list)
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
+        raise CheckpointError(f"an array node of shape {shape}")
+    if not isinstance(data, (np.ndarray, np.generic)):
+        raise CheckpointError(f"an array node without its dataset ({type(data).__name__})")
+    stored = np.asarray(data)
+    if torch_dtype:
+        import torch
+
+        name = _field(spec, "dtype", str)
+        if not isinstance(getattr(torch, name, None), torch.dtype):
+            raise CheckpointError(f"a tensor node of dtype {name!r}")
+        dt = _checked_dtype(torch.empty(0, dtype=getattr(torch, name)).numpy().dtype)
+    else:
+        dt = _spec_dtype(spec)
+    want = (*shape, dt.itemsize // 4) if dt.kind == "U" else tuple(shape)
+    if stored.dtype != (np.dtype(np.uint32) if dt.kind == "U" else dt) or stored.shape != want:
+        raise CheckpointError(f"a {dt} array of shape {tuple(shape)} stored as {stored.dtype} {stored.shape}")
+    return np.ascontiguousarray(stored).view(dt).reshape(shape) if dt.kind == "U" else stored
+
+
+def _expect_no_data(t: str, data) -> None:
+    if data is not None:
+        raise CheckpointError(f"a {t} node with a dataset")
+
+
+def _expect_children(data, names: list[str]) -> dict:
+    data = {} if data is None else data
+    if not isinstance(data, dict) or not set(data) <= set(names):
+        extra = sorted(set(data) - set(names)) if isinstance(data, dict) else type(data).__name__
+        raise CheckpointError(f"datasets the state does not describe: {extra}")
+    return data
+
+
+def state_digest(spec: dict, data) -> str:
+    """SHA-256 of a state's canonical serialization: its spec as canonical JSON, then
+    every array's bytes in the spec's order."""
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True, separators=(",", ":")).encode())
+
+    def arrays(spec, data):
+        if spec["t"] in ("array", "tensor"):
+            digest.update(np.require(data, requirements="C").reshape(-1).view(np.uint8))
+        elif spec["t"] in ("list", "tuple"):
+            for i, item in enumerate(spec["items"]):
+                arrays(item, (data or {}).get(str(i)))
+        elif spec["t"] == "dict":
+            for _, name, item in spec["items"]:
+                arrays(item, (data or {}).get(name))
+
+    arrays(spec, data)
+    return digest.hexdigest()
 
 
 # -- episodes ---------------------------------------------------------------------
@@ -257,18 +474,23 @@ class Checkpoint:
                     rows, action_rows = self._append(store, batch, rows, action_rows, steps, crcs)
             batches.append((start, rows, _batch_digest(np.concatenate(crcs))))
         with buffer.by_reference() if buffer is not None else contextlib.nullcontext():
-            blob = pickle.dumps({"run": run.state(), "model_snapshots": dict(model_snapshots or {})},
-                                protocol=pickle.HIGHEST_PROTOCOL)
+            state = run.state()
         b = np.asarray([x[:2] for x in batches], np.int64).reshape(-1, 2)
-        arrays = {
-            "state": np.frombuffer(blob, np.uint8),
+        saved = {
+            "run": state,
+            "model_snapshots": dict(model_snapshots or {}),
+            # what load() trusts: inside the checksum (the attributes below are for readers)
             "episodes": {
+                "rows": rows, "action_rows": action_rows, "steps": steps, "store_id": store_id,
                 "batch_start": b[:, 0].copy(),
                 "batch_stop": b[:, 1].copy(),
                 "batch_sha256": np.frombuffer(b"".join(x[2] for x in batches), np.uint8).reshape(-1, 32),
             },
         }
+        spec, data = encode_state(saved)
+        arrays = {"state": data, "state_spec": json.dumps(spec, separators=(",", ":"))}
         attrs = {
+            "state_sha256": state_digest(spec, data),
             "key": self.key,
             "source_hash": self.code["source_hash"],
             "n_evals": int(run.n_evals),
@@ -346,7 +568,7 @@ class Checkpoint:
         try:
             content = h5.read_file(self.path, FORMAT)
         except (h5.FormatError, OSError) as e:
-            log.warning("ignoring unreadable checkpoint %s: %s", self.path, e)
+            log.warning("ignoring unreadable checkpoint %s: %s; starting afresh", self.path, e)
             return None
         why = self._mismatch(content)
         if why:
@@ -355,7 +577,7 @@ class Checkpoint:
         try:
             return self._load(content)
         except Exception as e:  # noqa: BLE001 - any failure: start afresh, say why
-            log.warning("ignoring unreadable checkpoint %s: %s: %s", self.path, type(e).__name__, e)
+            log.warning("ignoring unreadable checkpoint %s: %s: %s; starting afresh", self.path, type(e).__name__, e)
             self._forget()
             return None
 
@@ -378,23 +600,40 @@ class Checkpoint:
         return " and ".join(reasons) or None
 
     def _load(self, content) -> tuple[dict, dict]:
-        attrs, data = content.attrs, content.data
-        saved = pickle.loads(data["state"].tobytes())
-        state, model_snapshots = saved["run"], saved["model_snapshots"]
-        rows, action_rows = int(attrs["episode_rows"]), int(attrs["action_rows"])
-        steps = None if int(attrs["episode_steps"]) < 0 else int(attrs["episode_steps"])
-        meta = data["episodes"]
+        saved = _verified_state(content)
+        state, model_snapshots, meta = saved["run"], saved["model_snapshots"], saved["episodes"]
+        rows, action_rows, steps, store_id = (meta[k] for k in ("rows", "action_rows", "steps", "store_id"))
         batches = [(int(a), int(b), bytes(d)) for a, b, d in
                    zip(meta["batch_start"], meta["batch_stop"], np.asarray(meta["batch_sha256"], np.uint8))]
         header = _replay_header(state)
         if header is not None and int(header["size"]):
             with h5.RowFile(self.store_path, FORMAT) as store:
-                if store.attrs.get("store_id") != attrs["store_id"]:
+                if store.attrs.get("store_id") != store_id:
                     raise CheckpointError(f"{self.store_path} is not the episode store of {self.path}")
                 header["episodes"] = _read_episodes(store, rows, int(header["size"]), steps, batches)
         self.rows, self.action_rows, self.steps, self.batches = rows, action_rows, steps, batches
-        self.store_id = attrs["store_id"] or None
+        self.store_id = store_id
         return state, model_snapshots
+
+
+def _verified_state(content) -> dict:
+    """The state a main checkpoint file holds, once its datasets match its spec and
+    the state its checksum; else :class:`CheckpointError` saying which."""
+    data, attrs = content.data, content.attrs
+    if not isinstance(data.get("state_spec"), str) or not isinstance(attrs.get("state_sha256"), str):
+        raise CheckpointError("no typed state (/state_spec) or no checksum (state_sha256)")
+    try:
+        spec = json.loads(data["state_spec"])
+    except (ValueError, RecursionError) as e:
+        raise CheckpointError(f"/state_spec is not valid JSON: {e}") from None
+    saved = decode_state(spec, data.get("state"))
+    # the canonical serialization of what was decoded: a damaged or altered value, a
+    # dataset read back otherwise than written, all differ from the checksum
+    if state_digest(*encode_state(saved)) != attrs["state_sha256"]:
+        raise CheckpointError("the state differs from its checksum (a damaged or altered file)")
+    if not isinstance(saved, dict) or set(saved) != {"run", "model_snapshots", "episodes"}:
+        raise CheckpointError("the state is not a checkpoint's (run, model_snapshots, episodes)")
+    return saved
 
 
 def disk_bytes(path) -> int:

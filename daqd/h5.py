@@ -40,7 +40,8 @@ FORMAT_VERSIONS = {
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
     # 3: incremental: a main file (the state without the replay ring) + an episode store (RowFile)
-    "daqd.checkpoint": 3,
+    # 4: the state as datasets and a typed spec with a checksum, no pickle
+    "daqd.checkpoint": 4,
 }
 
 

@@ -1,5 +1,6 @@
 """Incremental checkpoints (daqd.checkpoint): resume, keys, crash safety, cost, stale temporaries."""
 
+import json
 import logging
 import os
 import subprocess
@@ -370,3 +371,122 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, caplog):
     finally:
         alive.kill()
         alive.wait()
+
+
+# --- a checkpoint is data: no pickle, a checksum ------------------------------------------
+
+
+def test_the_state_encoding_round_trips_every_type_it_allows():
+    import torch
+
+    state = {
+        "none": None, "flags": [True, False], "big": 2**70, "neg": -3, "floats": (0.1, -0.0, float("inf"), float("nan")),
+        "text": "héllo/x", "np_scalars": [np.int64(7), np.float32(0.5), np.bool_(True), np.str_("dynamics"), np.uint64(2**64 - 1)],
+        "arrays": {"f4": np.arange(6, dtype=np.float32).reshape(2, 3), "zero_d": np.asarray(3), "empty": np.zeros((0, 2)),
+                   "bool": np.array([True, False]), "text": np.array(["a", "bc\0"]), "strided": np.arange(10)[::3],
+                   "c": np.array([1 + 2j])},
+        "tensor": torch.arange(4, dtype=torch.float64), 200: {"weights": np.ones(2)}, 3.5: "float key", "a/b": 1, "~0": 2,
+        "nested": [[], (), {}, [None]],
+    }
+    spec, data = checkpoint.encode_state(state)
+    again = checkpoint.decode_state(json.loads(json.dumps(spec)), data)
+    assert checkpoint.state_digest(*checkpoint.encode_state(again)) == checkpoint.state_digest(spec, data)
+    assert list(again) == list(state) and again["big"] == 2**70 and type(again["floats"]) is tuple
+    assert str(again["floats"]) == str(state["floats"]) and again["text"] == "héllo/x"
+    assert [type(v) for v in again["np_scalars"]] == [type(v) for v in state["np_scalars"]]
+    assert again["np_scalars"][3] == "dynamics" and again["np_scalars"][4] == 2**64 - 1
+    for key, value in state["arrays"].items():
+        assert again["arrays"][key].dtype == value.dtype and again["arrays"][key].shape == value.shape, key
+        np.testing.assert_array_equal(again["arrays"][key], value)
+    assert isinstance(again["tensor"], torch.Tensor) and again["tensor"].dtype == torch.float64
+    assert again[200]["weights"].tolist() == [1, 1] and again[3.5] == "float key" and again["a/b"] == 1
+    assert again["nested"] == [[], (), {}, [None]]
+
+
+@pytest.mark.parametrize("value", [object(), {(1, 2): 3}, np.array([object()]), np.zeros(2, [("a", "f4")]), b"bytes"])
+def test_the_state_encoding_refuses_what_is_not_data(value):
+    with pytest.raises(TypeError, match="checkpoint state"):
+        checkpoint.encode_state({"x": value})
+
+
+@pytest.mark.parametrize("spec, data, message", [
+    ({"t": "pickle", "v": "gASV"}, None, "unknown state node type"),
+    ({"t": "array", "dtype": "|O", "shape": [1]}, np.zeros(1), "not stored"),
+    ({"t": "array", "dtype": "<f8", "shape": [2]}, np.zeros(3), "stored as"),
+    ({"t": "array", "dtype": "<f8", "shape": [1]}, None, "without its dataset"),
+    ({"t": "dict", "items": []}, {"extra": np.zeros(1)}, "does not describe"),
+    ({"t": "tensor", "dtype": "Tensor", "shape": [1]}, np.zeros(1), "tensor node of dtype"),
+    ({"t": "int", "v": "1e3"}, None, "int node"),
+    ({"t": "scalar", "dtype": "<i8", "hex": "00"}, None, "of 1 bytes"),
+])
+def test_a_crafted_spec_is_refused(spec, data, message):
+    with pytest.raises(checkpoint.CheckpointError, match=message):
+        checkpoint.decode_state(spec, data)
+
+
+def test_a_saved_state_is_datasets_under_its_path_and_no_pickle(tmp_path):
+    path = _saved(tmp_path)
+    with h5py.File(path) as f:
+        assert f["state/run/archive/fitness"].dtype == np.float64
+        assert f["state/run/surrogate/optimizer/param0/exp_avg"].dtype == np.float32
+        assert f["state/run/rng"].dtype == np.uint64 and f["state/run/rng"].shape == (6,)
+        uint8 = []
+        f.visititems(lambda name, obj: uint8.append(name) if isinstance(obj, h5py.Dataset) and obj.dtype == np.uint8 else None)
+        assert uint8 == ["state/episodes/batch_sha256"]  # no byte blob anywhere
+        assert len(f.attrs["state_sha256"]) == 64
+
+
+CRAFTS = ["tampered-value", "tampered-spec", "old-pickle", "pickle-in-current-format"]
+
+
+@pytest.mark.parametrize("craft", CRAFTS)
+def test_a_crafted_checkpoint_runs_nothing_and_the_run_ends_identical(tmp_path, monkeypatch, caplog, craft):
+    import pickle
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "killed").mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5")
+    out = tmp_path / "killed" / "run.h5"
+    with pytest.raises(Crash):
+        _discover(monkeypatch, out, crash_after=250)
+    ckpt = checkpoint_path(out)
+    marker = tmp_path / "executed"
+
+    class Payload:  # what an old (pickled) checkpoint could make daqd run
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    content = h5.read_file(ckpt, "daqd.checkpoint")
+    if craft == "tampered-value":
+        with h5py.File(ckpt, "r+") as f:
+            f["state/run/archive/fitness"][0] += 1e-9
+        why = "differs from its checksum"
+    elif craft == "tampered-spec":  # a spec that would make an object array
+        spec = content.data["state_spec"].replace('"dtype":"<f8"', '"dtype":"|O"', 1)
+        with h5py.File(ckpt, "r+") as f:
+            del f["state_spec"]
+            f["state_spec"] = spec
+        why = "are not stored"
+    else:
+        blob = pickle.dumps({"run": Payload()})
+        attrs = dict(content.attrs)
+        if craft == "old-pickle":
+            attrs["format_version"] = 3
+        h5.write_file(ckpt, "daqd.checkpoint", {"state": np.frombuffer(blob, np.uint8)}, attrs=attrs,
+                      config=content.config, seed=content.seed)
+        why = "format version 3" if craft == "old-pickle" else "no typed state"
+    with caplog.at_level(logging.INFO):
+        _discover(monkeypatch, out)
+    assert not marker.exists()
+    assert "ignoring unreadable checkpoint" in caplog.text and why in caplog.text and "starting afresh" in caplog.text
+    assert "resumed" not in caplog.text
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+def test_no_pickle_in_the_package():
+    # nothing in daqd reads a pickle: a file must never be able to run code
+    root = Path(checkpoint.__file__).parent
+    readers = [f"{p.relative_to(root)}:{i}" for p in root.rglob("*.py")
+               for i, line in enumerate(p.read_text().splitlines(), 1) if "pickle.load" in line or "Unpickler" in line]
+    assert readers == []

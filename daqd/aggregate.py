@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from daqd import h5
+from daqd import atomic, h5
 
 TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
 TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
@@ -112,9 +112,9 @@ def write_table1(transfers, qd_equivalent, qd_upper, out) -> pd.DataFrame:
     long = table1_long(transfers, qd_equivalent, qd_upper)
     table = table1(long)
     out.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out, index=False)
-    long.to_csv(out.with_name(out.stem + "_long.csv"), index=False)
-    out.with_suffix(".md").write_text(table1_markdown(table))
+    atomic.write_csv(table, out, index=False)
+    atomic.write_csv(long, out.with_name(out.stem + "_long.csv"), index=False)
+    atomic.write_text(out.with_suffix(".md"), table1_markdown(table))
     return table
 
 
@@ -213,11 +213,11 @@ def write_sample_efficiency(runs, out) -> pd.DataFrame:
     long = sample_efficiency_long(runs)
     table = sample_efficiency(long)
     out.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out, index=False)
+    atomic.write_csv(table, out, index=False)
     # each run's last row, listed by algorithm then seed (not in the order Snakemake passed the runs)
     final = long.sort_values(["algorithm", "seed", "n_evals"], kind="stable").groupby(["algorithm", "seed"]).tail(1)
-    final.to_csv(out.with_name(out.stem + "_final.csv"), index=False)
-    out.with_suffix(".md").write_text(sample_efficiency_markdown(long))
+    atomic.write_csv(final, out.with_name(out.stem + "_final.csv"), index=False)
+    atomic.write_text(out.with_suffix(".md"), sample_efficiency_markdown(long))
     return table
 
 
@@ -315,8 +315,8 @@ def write_sample_efficiency_ratio(runs, out) -> pd.DataFrame:
     table = sample_efficiency_ratio(sample_efficiency_long(runs))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out, index=False)
-    out.with_suffix(".md").write_text(ratio_markdown(table))
+    atomic.write_csv(table, out, index=False)
+    atomic.write_text(out.with_suffix(".md"), ratio_markdown(table))
     return table
 
 
@@ -382,6 +382,6 @@ def write_navigation(trials, out) -> pd.DataFrame:
     out = Path(out)
     df = navigation(trials)
     out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out, index=False)
-    out.with_suffix(".md").write_text(navigation_markdown(df))
+    atomic.write_csv(df, out, index=False)
+    atomic.write_text(out.with_suffix(".md"), navigation_markdown(df))
     return df

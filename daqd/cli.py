@@ -423,6 +423,7 @@ def cmd_plot(args):
     from daqd import plots
 
     draw, source = FIGURES[args.figure]
+    plots.check_figure_path(args.out)  # before drawing
     getattr(plots, draw)(getattr(args, source), args.out)
     print(args.out)
 

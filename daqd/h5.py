@@ -8,8 +8,9 @@ and fail with a message naming the file.
 Files are pure functions of (code, config, seed): no timestamps are stored
 (``track_times=False`` on every object), nothing host-dependent, attributes in a
 fixed order. A re-run that changes nothing therefore writes identical bytes.
-Writes go to a temporary name beside the target and are moved into place with
-``os.replace``, so an interrupted write never leaves a half file under the real
+Files are built in memory, then written to a temporary name beside the target,
+flushed to disk and moved into place with ``os.replace`` (``daqd.atomic``), so an
+interrupted or failed write (a full disk) never leaves a half file under the real
 name and never destroys the previous one.
 
 One exception: the episode store of an incremental checkpoint (:class:`RowFile`,
@@ -30,7 +31,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from daqd import __version__
+from daqd import __version__, atomic
 
 FORMAT_VERSIONS = {
     # 2: random streams spawned from SeedSequence(seed); /predictions; metrics column `source`
@@ -118,18 +119,21 @@ def write_file(
     """
     if fmt not in FORMAT_VERSIONS:
         raise ValueError(f"unknown daqd format {fmt!r}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=False) as f:
-            _write_root_attrs(f, fmt, attrs, config, seed)
-            _write_tree(f, arrays, compress)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    image = _file_image(fmt, arrays, attrs, config, seed, compress)
+    return atomic.write_bytes(path, image)
+
+
+def _file_image(fmt: str, arrays: dict, attrs, config, seed, compress: bool) -> bytes:
+    """The bytes of the file, built in memory (HDF5's core driver): the disk is then
+    written by Python alone, where a full disk is an ordinary OSError (HDF5 writing
+    to a full disk fails in its close, where h5py ignores the error and leaves a
+    truncated file, or crashes). The bytes are those HDF5 writes to a file."""
+    with h5py.File(f"daqd-{os.getpid()}-image.h5", "w", driver="core", backing_store=False,
+                   libver=("earliest", "v110"), track_order=False) as f:
+        _write_root_attrs(f, fmt, attrs, config, seed)
+        _write_tree(f, arrays, compress)
+        f.flush()
+        return f.id.get_file_image()
 
 
 class RowFile:

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from daqd import atomic  # noqa: E402
 from daqd.aggregate import REPERTOIRE_LABELS, scenarios  # noqa: E402
 from daqd.algorithms import ALGORITHMS  # noqa: E402
 
@@ -21,12 +22,27 @@ COLOURS = {name: a.colour for name, a in ALGORITHMS.items()}
 SEED_STYLES = ("-o", "--s", ":^", "-.D")
 
 
-def _save(fig, out):
+def check_figure_path(out) -> Path:
+    """Refuse, before drawing, a figure name whose format matplotlib cannot write."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    # no timestamp in the PNG metadata: the figure is a pure function of its data
-    fig.savefig(out, dpi=150, metadata={"Software": None})
-    plt.close(fig)
+    formats = FigureCanvasAgg.get_supported_filetypes()
+    if out.suffix.lower().lstrip(".") not in formats:
+        raise ValueError(f"{out}: unknown figure format {out.suffix!r}; use .png (or one of "
+                         f"{', '.join('.' + f for f in sorted(formats))})")
+    return out
+
+
+def _save(fig, out):
+    out = check_figure_path(out)
+    try:
+        # written atomically (the temporary's name says nothing of the format: given here);
+        # no timestamp in the PNG metadata: the figure is a pure function of its data
+        with atomic.replacing(out) as tmp:
+            fig.savefig(tmp, dpi=150, format=out.suffix.lower().lstrip("."), metadata={"Software": None})
+    finally:
+        plt.close(fig)
     return out
 
 

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from daqd import atomic
+
 #: what a reference holds, relative to the results folder
 PATTERNS = ("*.csv", "*.md", "figures/*.png")
 PROVENANCE = "PROVENANCE.md"
@@ -118,20 +120,18 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
         shutil.rmtree(out)
     written = []
     for rel in files:
-        (out / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(results / rel, out / rel)
+        atomic.copy_file(results / rel, out / rel)
         written.append(rel)
     for c in configs:
         target = Path("config") / c.name
-        (out / target).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(c, out / target)
+        atomic.copy_file(c, out / target)
         written.append(target)
     if times is not None:
-        times.to_csv(out / JOB_TIMES, index=False)
+        atomic.write_csv(times, out / JOB_TIMES, index=False)
         written.append(Path(JOB_TIMES))
     facts = {**code, "machine": machine(), "command": command, "wall_time_s": wall_time_s,
              "written": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
-    (out / PROVENANCE).write_text(provenance_text(facts, written, times, configs))
+    atomic.write_text(out / PROVENANCE, provenance_text(facts, written, times, configs))
     if readme is not None:
         quote_tables(readme, out)
     return sorted([*written, Path(PROVENANCE)])
@@ -210,9 +210,7 @@ def quote_tables(readme, reference) -> list[str]:
     text, names = read_quoting(readme, lambda name: (reference / name).is_file(), reference)
     filled = BLOCK.sub(lambda m: m.group("open") + table_lines((reference / m.group("name")).read_text(encoding="utf-8"))
                        + m.group("close"), text)
-    tmp = readme.with_name(readme.name + ".tmp")
-    tmp.write_text(filled, encoding="utf-8")
-    os.replace(tmp, readme)
+    atomic.write_text(readme, filled)
     return names
 
 

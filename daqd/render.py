@@ -16,13 +16,13 @@ too, recomputed by replaying the trial's observations through the same GP.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from daqd import atomic
 from daqd.config import ConfigError, check_bounds, param
 
 #: robot colours (RGBA): a red body the eye (and the tests) can find, dark legs
@@ -281,14 +281,14 @@ def check_animation_path(out) -> Path:
 
 def write_animation(frames: np.ndarray, out, fps: float) -> Path:
     """Write (F, H, W, 3) uint8 frames as a GIF (Pillow) or an MP4 (imageio-ffmpeg, if
-    installed), through a temporary file: a failure leaves no partial file behind."""
+    installed), atomically (``daqd.atomic``): a failure leaves no partial file behind."""
     out = check_animation_path(out)
     suffix = out.suffix.lower()
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
         raise ValueError(f"frames must be (F, H, W, 3) uint8 with F >= 1, got {frames.shape} {frames.dtype}")
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp{suffix}")
-    try:
+    # the temporary keeps the suffix: Pillow and ffmpeg pick the format from the name
+    with atomic.replacing(out, suffix) as tmp:
         if suffix == ".gif":
             from PIL import Image
 
@@ -311,9 +311,6 @@ def write_animation(frames: np.ndarray, out, fps: float) -> Path:
             for f in frames:
                 writer.send(np.ascontiguousarray(f))
             writer.close()
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
     return out
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import yaml
 
+from daqd import atomic
 from daqd.algorithms import ALGORITHMS, COMMON_SECTIONS, CONFIG_SECTIONS
 from daqd.config import dataclass_schema
 from daqd.navigation.rte import N_LEGS, NavigationConfig
@@ -221,8 +222,7 @@ def main(argv=None) -> int:
             return 1
         print(f"{args.output} is up to date")
         return 0
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text, encoding="utf-8")
+    atomic.write_text(args.output, text)
     print(f"wrote {args.output}")
     return 0
 

@@ -119,6 +119,16 @@ def _workers(text: str) -> int:
     return value
 
 
+def _thread_count(text: str) -> int:
+    value = _positive_int(text)
+    cores = available_cores()
+    if value > cores:
+        # more torch threads than cores only makes them wait for each other
+        raise argparse.ArgumentTypeError(
+            f"{value} threads but this process may use {cores} core(s); give at most {cores}")
+    return value
+
+
 def _int_list(text: str) -> list[int]:
     if not text:
         return []
@@ -133,6 +143,8 @@ def check_output(path, flag: str = "--out") -> Path:
     a directory, a path under a regular file, or one in a directory we may not write."""
     from daqd.config import ConfigError
 
+    if not str(path).strip():  # Path("") is "." (the current directory)
+        raise ConfigError(f"{flag}: an empty file name; give the file to write")
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{flag} {path}: is a directory; give a file name")
@@ -208,8 +220,11 @@ def _threads(n: int):
 
 def cmd_discover(args):
     from daqd.algorithms import get_algorithm
+    from daqd.config import ConfigError
     from daqd.experiment import DiscoverStage, discover
 
+    if (args.budget is None) == (args.budget_from is None):
+        raise ConfigError("give --budget N or --budget-from TRANSFER.h5" + (", not both" if args.budget else ""))
     stage = DiscoverStage(_stage_config(args))
     budget = args.budget
     if args.budget_from:
@@ -217,8 +232,6 @@ def cmd_discover(args):
 
         budget = imagined_archive_size(args.budget_from)
         logging.info("budget from %s: %d evaluations", args.budget_from, budget)
-    if budget is None:
-        raise SystemExit("daqd discover: give --budget N or --budget-from TRANSFER.h5")
     if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
@@ -266,7 +279,8 @@ def _add_discover(sub):
                    help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                    help="also store the archive at these evaluation counts, e.g. 5000,50000")
@@ -305,7 +319,8 @@ def _add_transfer(sub):
     p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes for the real evaluations")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
@@ -638,7 +653,7 @@ def main(argv=None):
     debug = args.debug or os.environ.get("DAQD_DEBUG", "") not in ("", "0")
     try:
         for flag in ("out", "model_out"):
-            if getattr(args, flag, None):
+            if getattr(args, flag, None) is not None:
                 check_output(args.out if flag == "out" else args.model_out, "--" + flag.replace("_", "-"))
         if hasattr(args, "files"):
             check_distinct(*args.files(args))

@@ -185,9 +185,8 @@ class Skill:
 def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderConfig(), damage=(),
                  world: str = "sim", caption: bool = True):
     """Frames (F, H, W, 3) uint8 of one episode of ``skill``, and the episode's states."""
-    import pybullet as p
-
     from daqd.hexapod.sim import REALITY_GAP, HexapodSim, SimConfig
+    from daqd.hexapod.sim import p  # pybullet, imported quietly
     from daqd.navigation.rte import damage_label
     from daqd.tasks import OMNI_HALF_RANGE
 

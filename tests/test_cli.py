@@ -142,7 +142,7 @@ def test_config_file_and_json_merge_key_by_key(tmp_path):
 @pytest.mark.parametrize("flag, value, named", [
     ("--budget", "1.5e0", "--budget"), ("--budget", "1.23456e2", "--budget"), ("--budget", "1e400", "--budget"),
     ("--seed", "-1", "--seed"), ("--seed", str(2**63), "--seed"), ("--checkpoint-every", "nan", "--checkpoint-every"),
-    ("--workers", "1000", "--workers"), ("--threads", "0", "--threads"),
+    ("--workers", "1000", "--workers"), ("--threads", "0", "--threads"), ("--threads", "99999", "--threads"),
 ])
 def test_numbers_that_are_not_what_they_say_are_refused(tmp_path, capsys, flag, value, named):
     out = tmp_path / "run.h5"
@@ -348,3 +348,41 @@ def test_distinct_files_pass_the_check(tmp_path):
     check_distinct([("--runs", tmp_path / "a.h5"), ("--runs", tmp_path / "a.h5")],  # an input twice: not an output
                    [("--out", tmp_path / "o.csv"), ("--model-out", None)], [("--out", tmp_path / "ref")])
 
+
+
+# -- the small things a new user runs into ---------------------------------------------------
+
+
+@pytest.mark.parametrize("budget, message", [([], "give --budget N or --budget-from"),
+                                             (["--budget", "7", "--budget-from", "T"], "not both")])
+def test_budget_missing_or_given_twice_is_refused(tmp_path, capsys, budget, message):
+    transfer = tmp_path / "t.h5"
+    transfer.write_text("a transfer file would be read for its budget")
+    budget = [str(transfer) if a == "T" else a for a in budget]
+    assert main(["discover", "--algo", "qd", "--out", str(tmp_path / "r.h5"), "--no-progress", *budget]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("config, key", [('{"discovery": {"iso_sigma": Infinity}}', "discovery.iso_sigma"),
+                                         ('{"archive": {"eps": NaN}}', "archive.eps"),
+                                         ('{"training": {"lr": -Infinity}}', "training.lr")])
+def test_non_finite_numbers_in_a_config_are_refused(tmp_path, capsys, config, key):
+    code = main(["discover", "--algo", "daqd", "--budget", "10", "--out", str(tmp_path / "r.h5"), "--no-progress",
+                 "--config-json", config])
+    err = capsys.readouterr().err
+    assert code == 2 and "expected a finite number" in err and key in err, err
+
+
+@pytest.mark.parametrize("flag", ["--out", "--model-out"])
+def test_an_empty_output_name_is_named(tmp_path, capsys, flag):
+    argv = {"--out": str(tmp_path / "r.h5"), "--model-out": str(tmp_path / "m.h5"), flag: ""}
+    assert main(["discover", "--algo", "daqd", "--budget", "10", "--no-progress", *[a for kv in argv.items() for a in kv]]) == 2
+    err = capsys.readouterr().err
+    assert f"{flag}: an empty file name" in err and "PosixPath" not in err, err
+
+
+def test_pybullet_prints_no_banner():
+    done = subprocess.run([sys.executable, "-c", "import daqd.hexapod.sim, daqd.render; print('imported')"],
+                          check=True, capture_output=True, text=True)
+    assert done.stdout.strip() == "imported" and "build time" not in done.stderr and done.stderr == "", done.stderr

@@ -22,12 +22,32 @@ from pathlib import Path
 from typing import Callable, NamedTuple
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from daqd.config import check_bounds, param, require
 from daqd.hexapod import controller, robot
 from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, ROTVEC, STATE_DIM, T, Q
+
+
+def _import_pybullet():
+    """pybullet, imported without the "pybullet build time: ..." line its C code
+    prints to stderr on import (it began the stderr of every daqd command)."""
+    import importlib
+    import os
+    import sys
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            return importlib.import_module("pybullet")
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+p = _import_pybullet()
 
 # The servo's proportional gain divides by pi (the authors' "1/(pi*dt)").
 SERVO_GAIN_DT = math.pi

@@ -119,6 +119,16 @@ def _workers(text: str) -> int:
     return value
 
 
+def _thread_count(text: str) -> int:
+    value = _positive_int(text)
+    cores = available_cores()
+    if value > cores:
+        # more torch threads than cores only makes them wait for each other
+        raise argparse.ArgumentTypeError(
+            f"{value} threads but this process may use {cores} core(s); give at most {cores}")
+    return value
+
+
 def _int_list(text: str) -> list[int]:
     if not text:
         return []
@@ -133,6 +143,8 @@ def check_output(path, flag: str = "--out") -> Path:
     a directory, a path under a regular file, or one in a directory we may not write."""
     from daqd.config import ConfigError
 
+    if not str(path).strip():  # Path("") is "." (the current directory)
+        raise ConfigError(f"{flag}: an empty file name; give the file to write")
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{flag} {path}: is a directory; give a file name")
@@ -146,12 +158,55 @@ def check_output(path, flag: str = "--out") -> Path:
     return path
 
 
+def _identity(path) -> tuple[str, tuple[int, int] | None]:
+    """A file's resolved path (symlinks followed) and, where it exists, its device and
+    inode (a hard link has another path but the same inode)."""
+    real = os.path.realpath(path)
+    try:
+        st = os.stat(real)
+    except OSError:
+        return real, None
+    return real, (st.st_dev, st.st_ino)
+
+
+def check_distinct(inputs, outputs, folders=()) -> None:
+    """Refuse, before any compute, an output that is an input or another output of
+    the same command, or an input inside an output folder (which is emptied): each of
+    ``inputs``, ``outputs`` and ``folders`` is a list of (what, path), ``what``
+    naming the path in the error (``--out``, ``the checkpoint of --out``); None
+    paths are skipped."""
+    from daqd.config import ConfigError
+
+    def same(a, b) -> bool:
+        return a[0] == b[0] or (a[1] is not None and a[1] == b[1])
+
+    inputs = [(what, path, _identity(path)) for what, path in inputs if path is not None]
+    outputs = [(what, path, _identity(path)) for what, path in outputs if path is not None]
+    for i, (what, path, ident) in enumerate(outputs):
+        for other, other_path, other_ident in inputs + outputs[:i]:
+            if same(ident, other_ident):
+                raise ConfigError(f"{what} {path} is the same file as {other} {other_path}: "
+                                  "an output may not overwrite an input or another output; give another name")
+    for what, path in folders:
+        if path is None:
+            continue
+        folder = os.path.realpath(path)
+        for other, other_path, (real, _) in inputs:
+            if real == folder or real.startswith(folder.rstrip(os.sep) + os.sep):
+                raise ConfigError(f"{other} {other_path} lies in {what} {path}, which is replaced as a whole: "
+                                  "move it out or give another folder")
+
+
 def _add_config_options(p):
     p.add_argument("--config", metavar="FILE", help="YAML or JSON file with the stage's hyperparameters")
     p.add_argument(
         "--config-json", metavar="JSON",
         help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors",
     )
+
+
+def _config_inputs(args) -> list:
+    return [("--config", getattr(args, "config", None))]
 
 
 def _threads(n: int):
@@ -165,8 +220,11 @@ def _threads(n: int):
 
 def cmd_discover(args):
     from daqd.algorithms import get_algorithm
+    from daqd.config import ConfigError
     from daqd.experiment import DiscoverStage, discover
 
+    if (args.budget is None) == (args.budget_from is None):
+        raise ConfigError("give --budget N or --budget-from TRANSFER.h5" + (", not both" if args.budget else ""))
     stage = DiscoverStage(_stage_config(args))
     budget = args.budget
     if args.budget_from:
@@ -174,8 +232,6 @@ def cmd_discover(args):
 
         budget = imagined_archive_size(args.budget_from)
         logging.info("budget from %s: %d evaluations", args.budget_from, budget)
-    if budget is None:
-        raise SystemExit("daqd discover: give --budget N or --budget-from TRANSFER.h5")
     if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
@@ -184,6 +240,16 @@ def cmd_discover(args):
         checkpoint_every_s=args.checkpoint_every,
     )
     print(args.out)
+
+
+def _discover_files(args):
+    from daqd.checkpoint import store_path
+    from daqd.experiment import checkpoint_path
+
+    ckpt = checkpoint_path(args.out)
+    outputs = [("--out", args.out), ("--model-out", args.model_out), ("the checkpoint of --out", ckpt),
+               ("the checkpoint's episode store", store_path(ckpt))]
+    return [("--budget-from", args.budget_from), *_config_inputs(args)], outputs
 
 
 def _algorithm_help() -> str:
@@ -213,7 +279,8 @@ def _add_discover(sub):
                    help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                    help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
@@ -226,7 +293,7 @@ def _add_discover(sub):
                    help="seconds between resume checkpoints (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_config_options(p)
-    p.set_defaults(func=cmd_discover)
+    p.set_defaults(func=cmd_discover, files=_discover_files)
 
 
 # --- transfer ---------------------------------------------------------------------
@@ -255,11 +322,13 @@ def _add_transfer(sub):
     p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes for the real evaluations")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: --workers)")
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_transfer)
+    p.set_defaults(func=cmd_transfer, files=lambda args: (
+        [("--model", args.model), *_config_inputs(args)], [("--out", args.out)]))
 
 
 # --- navigate ---------------------------------------------------------------------
@@ -289,10 +358,34 @@ def _add_navigate(sub):
     p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_navigate)
+    p.set_defaults(func=cmd_navigate, files=lambda args: (
+        [("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)], [("--out", args.out)]))
 
 
 # --- aggregate / plot -------------------------------------------------------------
+
+
+def _spec_file(spec):
+    """The file of ``RUN.h5[:EVALS]``."""
+    from daqd.h5 import parse_spec
+
+    return None if spec is None else parse_spec(spec)[0]
+
+
+def _each(flag: str, paths) -> list:
+    return [(flag, p) for p in paths or ()]
+
+
+def _aggregate_files(args):
+    from daqd.aggregate import written_files
+
+    if args.table == "table1":
+        inputs = _each("--transfer", args.transfer) + _each("--qd-equivalent", args.qd_equivalent) + \
+            _each("--qd-upper", args.qd_upper)
+    else:
+        inputs = _each("--" + TABLES[args.table][1], getattr(args, TABLES[args.table][1]))
+    out, *beside = written_files(args.table, args.out)
+    return inputs, [("--out", out)] + [("the table written beside --out", p) for p in beside]
 
 
 #: table -> (writer in daqd.aggregate, the option naming its inputs); Table I apart
@@ -335,7 +428,7 @@ def _add_aggregate(sub):
     a = t.add_parser("navigation", help="one row per navigation trial (also writes .md: Fig. 5 as a table)")
     a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
     a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_aggregate)
+    p.set_defaults(func=cmd_aggregate, files=_aggregate_files)
 
 
 #: figure -> (function in daqd.plots, the option naming its input)
@@ -348,8 +441,16 @@ def cmd_plot(args):
     from daqd import plots
 
     draw, source = FIGURES[args.figure]
+    plots.check_figure_path(args.out)  # before drawing
     getattr(plots, draw)(getattr(args, source), args.out)
     print(args.out)
+
+
+def _plot_files(args):
+    source = FIGURES[args.figure][1]
+    paths = getattr(args, source)
+    paths = [_spec_file(p) for p in (paths if isinstance(paths, list) else [paths])]
+    return _each("--" + source, paths), [("--out", args.out)]
 
 
 def _add_plot(sub):
@@ -371,7 +472,7 @@ def _add_plot(sub):
     a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
     a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")
     a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_plot)
+    p.set_defaults(func=cmd_plot, files=_plot_files)
 
 
 # --- inspect ----------------------------------------------------------------------
@@ -445,7 +546,9 @@ def _add_render(sub):
                    help="with a trial file: the repertoire it ran with, to draw the GP's predictions")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
-    p.set_defaults(func=cmd_render)
+    p.set_defaults(func=cmd_render, files=lambda args: (
+        [("FILE", _spec_file(args.file)), ("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)],
+        [("--out", args.out)]))
 
 
 # --- reference --------------------------------------------------------------------
@@ -487,7 +590,9 @@ def _add_reference(sub):
     p.add_argument("--readme", metavar="FILE",
                    help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
                         "and '<!-- end reference table -->' (checked before anything is written)")
-    p.set_defaults(func=cmd_reference)
+    p.set_defaults(func=cmd_reference, files=lambda args: (
+        [*_each("--config", args.config), ("--readme", args.readme), ("--benchmarks", args.benchmarks)],
+        [], [("--out", args.folder)]))
 
 
 # --- bench ------------------------------------------------------------------------
@@ -551,8 +656,10 @@ def main(argv=None):
     debug = args.debug or os.environ.get("DAQD_DEBUG", "") not in ("", "0")
     try:
         for flag in ("out", "model_out"):
-            if getattr(args, flag, None):
+            if getattr(args, flag, None) is not None:
                 check_output(args.out if flag == "out" else args.model_out, "--" + flag.replace("_", "-"))
+        if hasattr(args, "files"):
+            check_distinct(*args.files(args))
         args.func(args)
     except (ConfigError, FormatError, OSError, ValueError, KeyError, RuntimeError, TypeError) as e:
         if debug:

@@ -230,7 +230,8 @@ def _array_data(arr: np.ndarray) -> np.ndarray:
     more axis (HDF5's strings would lose trailing NULs and the width)."""
     arr = np.require(arr, requirements="C")  # (not ascontiguousarray: it makes a 0-d array 1-d)
     if arr.dtype.kind == "U":
-        return arr.view(np.uint32).reshape(*arr.shape, arr.dtype.itemsize // 4)
+        # flat first: numpy will not reinterpret a 0-d array (a config's string) as code units
+        return arr.reshape(-1).view(np.uint32).reshape(*arr.shape, arr.dtype.itemsize // 4)
     return arr
 
 

@@ -186,7 +186,9 @@ def _discover(monkeypatch, out, crash_after=None, algo="daqd", snapshots=(200,))
     import daqd.hexapod.evaluator
 
     monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", fake_evaluator_class(crash_after))
-    model_out = out.with_name("model.h5") if algo == "daqd" else None
+    from daqd.algorithms import get_algorithm
+
+    model_out = out.with_name("model.h5") if get_algorithm(algo).writes_model else None
     return discover("omni", algo, 400, 1, out, stage=TINY, snapshots=snapshots, model_out=model_out,
                     progress=False, checkpoint_every_s=0.0)
 
@@ -221,13 +223,14 @@ def test_run_files_with_and_without_a_snapshot_differ_only_in_snapshots(tmp_path
         assert any(k.startswith("snapshots/eval_175/") for k in m_watched)
 
 
-def test_killed_between_the_two_parts_of_a_split_batch_resumes_to_identical_files(tmp_path, monkeypatch):
+@pytest.mark.parametrize("algo", ["daqd", "daqd-inv"])
+def test_killed_between_the_two_parts_of_a_split_batch_resumes_to_identical_files(tmp_path, monkeypatch, algo):
     import daqd.qd.discovery
 
     (tmp_path / "whole").mkdir()
     (tmp_path / "killed").mkdir()
     whole, out = tmp_path / "whole" / "run.h5", tmp_path / "killed" / "run.h5"
-    _discover(monkeypatch, whole, snapshots=(175,))
+    _discover(monkeypatch, whole, algo=algo, snapshots=(175,))
     real = daqd.qd.discovery.archive_arrays
 
     def killed(archive):  # the snapshot is taken between the batch's two parts: die there
@@ -235,12 +238,12 @@ def test_killed_between_the_two_parts_of_a_split_batch_resumes_to_identical_file
 
     monkeypatch.setattr(daqd.qd.discovery, "archive_arrays", killed)
     with pytest.raises(Crash):
-        _discover(monkeypatch, out, snapshots=(175,))
+        _discover(monkeypatch, out, algo=algo, snapshots=(175,))
     ckpt = checkpoint_path(out)
     assert ckpt.exists() and not out.exists()
     assert h5.read_file(ckpt, "daqd.checkpoint").attrs["n_evals"] < 175  # the last whole iteration
     monkeypatch.setattr(daqd.qd.discovery, "archive_arrays", real)
-    _discover(monkeypatch, out, snapshots=(175,))
+    _discover(monkeypatch, out, algo=algo, snapshots=(175,))
     for name in ("run.h5", "model.h5"):
         assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
 

@@ -331,6 +331,40 @@ def _add_transfer(sub):
         [("--model", args.model), *_config_inputs(args)], [("--out", args.out)]))
 
 
+# --- model-check ------------------------------------------------------------------
+
+
+def cmd_model_check(args):
+    from daqd.model_check import ModelCheckConfig, model_check
+
+    _threads(args.threads)
+    model_check(args.model, args.run, args.out, cfg=ModelCheckConfig(offspring=args.offspring),
+                workers=args.workers)
+    print(args.out)
+
+
+def _add_model_check(sub):
+    p = sub.add_parser(
+        "model-check", help="a dynamics model on skills it did not choose: error, amplification, equivariance",
+        description=(
+            "Breed --offspring genotypes from the run's final archive with the loop's variation (unfiltered), "
+            "simulate them, and imagine them with every model snapshot of the model file and the final model. "
+            "One CSV row per model: median descriptor error in l (the run's scoring, member 0, members' mean), "
+            "the slope of predicted against real displacement (> 1: the model amplifies motion), the rank "
+            "correlation of disagreement with error, and how far the model's prediction moves when the start "
+            "is shifted by 0.3 m or turned by 90 degrees (a model of the physics: not at all, or turned)."),
+    )
+    p.add_argument("--model", required=True, help="the run's dynamics-model file (daqd.dynamics_model)")
+    p.add_argument("--run", required=True, help="the DA-QD run file the model was learnt in (daqd.run)")
+    p.add_argument("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)")
+    p.add_argument("--workers", type=_workers, default=1, help="simulator processes")
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
+    p.add_argument("--out", required=True, help="CSV to write")
+    p.set_defaults(func=cmd_model_check, files=lambda args: (
+        [("--model", args.model), ("--run", args.run)], [("--out", args.out)]))
+
+
 # --- navigate ---------------------------------------------------------------------
 
 
@@ -434,7 +468,7 @@ def _add_aggregate(sub):
 #: figure -> (function in daqd.plots, the option naming its input)
 FIGURES = {"sample-efficiency": ("sample_efficiency", "csv"), "repertoire": ("repertoire", "run"),
            "navigation": ("navigation", "csv"), "model-accuracy": ("model_accuracy", "runs"),
-           "navigation-paths": ("navigation_paths", "csv")}
+           "navigation-paths": ("navigation_paths", "csv"), "model-check": ("model_check", "csvs")}
 
 
 def cmd_plot(args):
@@ -468,6 +502,9 @@ def _add_plot(sub):
     a = f.add_parser("model-accuracy", help="predicted vs real outcomes of model-chosen skills, error per training call")
     a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
                    help="M-QD / DA-QD run files (the first of each algorithm gives the arrow panels)")
+    a.add_argument("--out", required=True)
+    a = f.add_parser("model-check", help="error on unselected skills against evaluations seen (daqd model-check)")
+    a.add_argument("--csvs", nargs="+", required=True, metavar="CHECK.csv", help="daqd model-check outputs")
     a.add_argument("--out", required=True)
     a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
     a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")
@@ -641,7 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_SUBCOMMANDS = [_add_discover, _add_transfer, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_render, _add_reference, _add_bench]
+_SUBCOMMANDS = [_add_discover, _add_transfer, _add_model_check, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_render, _add_reference, _add_bench]
 
 
 def main(argv=None):

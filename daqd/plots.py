@@ -283,3 +283,34 @@ def model_accuracy(runs, out, example: dict | None = None):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, frameon=False)
     return _save(fig, out)
+
+
+def model_check(csvs, out):
+    """Error on skills the model did not choose (``daqd model-check``) against the real
+    evaluations each model had seen, one line per run, one colour per algorithm; beside
+    it the slope of predicted against real displacement (1: no amplification)."""
+    from daqd.model_check import COLUMNS
+
+    df = pd.concat([read_table(c, COLUMNS, "daqd model-check") for c in csvs], ignore_index=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
+    markers = "osd^v<>"
+    for algo in [a for a in LABELS if a in set(df.algorithm)]:
+        for k, (seed, g) in enumerate(df[df.algorithm == algo].groupby("seed")):
+            g = g.sort_values("n_evals")
+            style = dict(color=COLOURS[algo], marker=markers[k % len(markers)], ms=4, lw=1)
+            label = f"{LABELS[algo]} seed {seed}"
+            axes[0].plot(g.n_evals, g.error_median_l, label=label, **style)
+            axes[1].plot(g.n_evals, g.slope, **style)
+            axes[2].plot(g.n_evals, g.turn_violation_median_l, **style)
+    axes[0].set_ylabel("median descriptor error (l)")
+    axes[0].set_title("unselected offspring: imagined vs real", fontsize=9)
+    axes[1].axhline(1.0, color="0.6", lw=0.8, ls="--")
+    axes[1].set_ylabel("slope, predicted vs real displacement")
+    axes[1].set_title("> 1: the model amplifies motion", fontsize=9)
+    axes[2].set_ylabel("median violation (l)")
+    axes[2].set_title("start turned by 90 degrees: prediction not turned with it", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("real evaluations seen by the model")
+    axes[0].legend(fontsize=7)
+    _save(fig, out)
+    return Path(out)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 #: the named streams of a run, in spawn order (append only: reordering changes every result)
-STREAMS = ("loop", "surrogate", "torch_init", "world_noise", "planner")
+STREAMS = ("loop", "surrogate", "torch_init", "world_noise", "planner", "model_check")
 
 _MASK64 = (1 << 64) - 1
 

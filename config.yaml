@@ -53,6 +53,17 @@ training:
   train_every_iterations: 40
   train_every_evals: 500
 
+# DA-QD (invariant model), `daqd-inv`: our departure from the paper, beside the authors'
+# DA-QD (which reads only the sections above). Each element is a switch; false (or null)
+# leaves the shared section's value (docs/decisions.md §3.8).
+invariant:
+  heading_state: true          # model state in the heading frame, without x, y, yaw
+  holdout_by_episode: true     # early-stopping holdout of whole episodes
+  max_steps: 100000            # gradient-step cap per call: early stopping ends each call
+  mean_of_members: true        # imagined skills scored on the members' mean
+  position_disagreement: true  # uncertainty = spread of the members' final positions (m)
+  max_spread: 2.0              # ... and no imagined addition that spreads more than 2 l
+
 # M-QD direct model (genotype -> descriptor, fitness).
 direct:
   hidden: 64
@@ -60,14 +71,22 @@ direct:
 
 # Fig. 3 (paper V-B): omni task, real evaluations per algorithm.
 sample_efficiency:
-  algorithms: [random, qd, mqd, daqd]
+  algorithms: [random, qd, mqd, daqd, daqd-inv]
   budget:
     random: 5000       # 5 x B: Fig. 3's random baseline (10,000 added ~40 min to `snakemake -c2` on 2 cores)
     qd: 20000          # 20 x DA-QD's B, the paper's ratio (10^6 vs 5*10^4); also QD@upper of the navigation experiment
     mqd: 3000          # 3 x B: M-QD's ratio is read at its own budget
     daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+    daqd-inv: 1000     # the invariant DA-QD at the same B
     map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
+
+# daqd model-check: each dynamics model of Fig. 3 on offspring it did not choose, at these
+# real-evaluation counts (snapshots of the model; a snapshot does not change the run) and
+# at the end. results/model_check/{algo}/seed{S}.csv, results/figures/model_check.png.
+model_check:
+  offspring: 300
+  snapshots: [250, 500, 750]
 
 # Table I (paper V-C): the DA-QD omni model reused on the forward task.
 continual:

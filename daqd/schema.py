@@ -178,6 +178,16 @@ def build_schema() -> dict:
         "Fig. 5 (RTE in a maze)",
     )
 
+    properties["model_check"] = _closed(
+        {
+            "offspring": {"description": "unselected offspring per run (daqd model-check --offspring)", **POS_INT},
+            "snapshots": _unique_list(POS_INT, "real-evaluation counts at which each model writer keeps its "
+                                               "model for the check (counts at or beyond its budget are skipped); "
+                                               "the final model is always checked"),
+        },
+        ["offspring", "snapshots"],
+        "daqd model-check: every dynamics model on skills it did not choose",
+    )
     properties["render"] = {"$ref": "#/$defs/render"}
 
     sections = ", ".join(s for s in CONFIG_SECTIONS if s != "archive")
@@ -195,7 +205,7 @@ def build_schema() -> dict:
         "type": "object",
         "additionalProperties": False,
         "required": ["seeds", "workers", "sim", "tasks", "discovery", "sample_efficiency", "continual",
-                     "navigation"],
+                     "navigation", "model_check"],
         "$defs": defs,
         "properties": properties,
     }

@@ -73,13 +73,19 @@ def expected_jobs(config: dict) -> dict[str, int]:
     algos = config["sample_efficiency"]["algorithms"]
     nav = config["navigation"]
     n_nav = len(nav["repertoires"]) * len(nav["damages"]) * len(nav["worlds"]) * s
-    baselines = [a for a in algos if a != "daqd"]
+    from daqd.algorithms import ALGORITHMS
+
+    writers = sorted({"daqd"} | {a for a in algos if ALGORITHMS[a].writes_model})
+    checked = [a for a in algos if ALGORITHMS[a].writes_model]
+    baselines = [a for a in algos if a not in writers]
     # the long omni QD run is needed by navigation even if Fig. 3 leaves QD out
     if "qd" not in baselines and {"qd", "qd_upper"} & set(nav["repertoires"]):
         baselines.append("qd")
     return {
         "discover": len(baselines) * s,
-        "discover_daqd": s,
+        "discover_daqd": len(writers) * s,
+        "model_check": len(checked) * s,
+        "plot_model_check": int(bool(checked)),
         "discover_forward": 2 * s,
         "transfer": s,
         "navigate": n_nav,
@@ -90,8 +96,8 @@ def expected_jobs(config: dict) -> dict[str, int]:
         "plot_repertoire": 1,
         "plot_navigation": 1,
         "plot_navigation_paths": 1,
-        "sample_efficiency_ratio": int(bool({"mqd", "daqd"} & set(algos))),
-        "plot_model_accuracy": int(bool({"mqd", "daqd"} & set(algos))),
+        "sample_efficiency_ratio": int(any(ALGORITHMS[a].model_based for a in algos)),
+        "plot_model_accuracy": int(any(ALGORITHMS[a].model_based for a in algos)),
         "render_skills": 1,
         "render_navigation": len(nav["repertoires"]),
         "all": 1,
@@ -161,7 +167,8 @@ def test_paper_preset_holds_the_paper_budgets():
     cfg = merged_config(PAPER)
     assert len(cfg["seeds"]) == 10
     assert cfg["sample_efficiency"]["budget"] == {"random": 10**6, "qd": 10**6, "mqd": 10**6, "daqd": 5 * 10**4,
-                                                 "map-elites": 10**6}
+                                                 "daqd-inv": 5 * 10**4, "map-elites": 10**6}
+    assert "daqd-inv" not in cfg["sample_efficiency"]["algorithms"]  # the paper's algorithms only
     assert cfg["continual"] == {"imagined": 10**5, "few_shot": 20, "qd_equivalent": 3000, "qd_upper": 10**5}
     assert cfg["navigation"]["qd_snapshot"] == 5 * 10**4
     assert cfg["navigation"]["trial"]["max_actions"] == 100
@@ -362,7 +369,8 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
     with open(wf / "daqd/plots.py", "a") as f:
         f.write("\n# edited\n")
     assert dry_run(wf, *cf) == {"plot_sample_efficiency": 1, "plot_repertoire": 1, "plot_navigation": 1,
-                                "plot_navigation_paths": 1, "plot_model_accuracy": 1, "all": 1}
+                                "plot_navigation_paths": 1, "plot_model_accuracy": 1, "plot_model_check": 1,
+                                "all": 1}
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/navigation/__init__.py", "a") as f:
@@ -409,7 +417,7 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
     }
     # a new seed: only that seed's jobs plus the aggregates
     seeds = with_override("seeds.yaml", {"seeds": [0, 1]})
-    assert seeds["discover_daqd"] == 1 and seeds["navigate"] == full["navigate"]
+    assert seeds["discover_daqd"] == full["discover_daqd"] and seeds["navigate"] == full["navigate"]
     # threads are not hyperparameters: nothing reruns
     assert dry_run(wf, "--configfile", SMOKE, "--set-threads", "discover=1", "-c1") == {}
 

@@ -61,8 +61,14 @@ sample_efficiency:   # Fig. 3
     qd: 1000000      # its final archive is QD@10^6 of Fig. 5
     mqd: 1000000
     daqd: 50000
+    daqd-inv: 50000       # when listed in `algorithms` (the paper's are the four above)
     map-elites: 1000000   # when listed in `algorithms`: the QD baselines' budget
   repertoire_figure: {algorithm: daqd, seed: 0}
+
+# the authors' DA-QD model, checked on unselected skills as it learns
+model_check:
+  offspring: 300
+  snapshots: [5000, 20000, 35000]
 
 continual:           # Table I
   imagined: 100000

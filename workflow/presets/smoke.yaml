@@ -14,6 +14,8 @@ training:
   max_steps: 200
 direct:
   hidden: 16
+invariant:
+  max_steps: 200
 
 sample_efficiency:
   budget:
@@ -21,7 +23,12 @@ sample_efficiency:
     qd: 300          # > daqd, so that QD@B is a real snapshot of this run
     mqd: 200
     daqd: 200
+    daqd-inv: 200
   repertoire_figure: {algorithm: daqd, seed: 0}
+
+model_check:
+  offspring: 10
+  snapshots: [150]
 
 continual:
   imagined: 1000

@@ -187,3 +187,24 @@ rule plot_model_accuracy:
     threads: 1
     shell:
         "daqd plot model-accuracy --runs {input.runs} --out {output.png} > {log} 2>&1"
+
+
+rule plot_model_check:
+    """Error on unselected skills against the evaluations each model had seen."""
+    input:
+        csvs=model_checks(),
+        code=stage_sources("plot"),
+    output:
+        png=report(
+            "results/figures/model_check.png",
+            caption="../report/model_check.rst",
+            category="Fig. 3: sample efficiency",
+        ),
+    log:
+        "logs/plot/model_check.log",
+    localrule: True
+    conda:
+        "../envs/daqd.yaml"
+    threads: 1
+    shell:
+        "daqd plot model-check --csvs {input.csvs} --out {output.png} > {log} 2>&1"

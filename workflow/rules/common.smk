@@ -22,6 +22,7 @@ PATH = SimpleNamespace(
     forward_run="results/discovery/forward/{baseline}/seed{seed}/run.h5",
     transfer="results/transfer/seed{seed}/transfer.h5",
     trial="results/navigation/{repertoire}/{damage}/{world}/seed{seed}/trial.h5",
+    model_check="results/model_check/{algo}/seed{seed}.csv",
 )
 
 SEEDS = [int(s) for s in config["seeds"]]
@@ -39,6 +40,9 @@ NAV_WORLDS = list(NAV["worlds"])
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 # the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
 FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
+# daqd model-check: every dynamics model of Fig. 3 checked at these counts (and at its end)
+MODEL_CHECK = config["model_check"]
+CHECKED = [a for a in OMNI_ALGOS if ALGORITHMS[a].writes_model]
 
 
 def _check_config():
@@ -145,7 +149,7 @@ def sources(*parts):
 # only parses arguments, and listing it would rerun every stage for a change to one
 # subcommand (after changing what a stage's options mean, use `-R <rule>`); inspect.py
 # and benchmarks/ are not run by any rule.
-CORE = ("__init__.py", "config.py", "h5.py", "rng.py")
+CORE = ("__init__.py", "config.py", "h5.py", "rng.py", "atomic.py")
 SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
 # the loop and the registry; models/config.py holds the model sections the registry knows
 LOOP = ("qd", "experiment.py", "checkpoint.py", "algorithms.py", "models/__init__.py", "models/config.py")
@@ -157,7 +161,9 @@ STAGE_SOURCES = {
     "aggregate": CORE + ("aggregate.py", "algorithms.py"),
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
     # labels and colours (algorithms.py), Fig. 5's repertoire names and order (aggregate.py)
-    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py"),
+    "model_check": CORE + SIMULATION + ("qd", "models", "model_check.py"),
+    # model_check.py: the columns of the model-check figure
+    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py", "model_check.py"),
     "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
     "render": CORE + SIMULATION + ("render.py", "navigation"),  # replays skills, the GP and the maze
 }
@@ -209,10 +215,19 @@ def navigation_config():
 
 
 def omni_snapshot_args(algo):
-    """The long omni QD run stores the QD@B snapshot navigation reads."""
+    """The long omni QD run stores the QD@B snapshot navigation reads; a model writer
+    keeps its model at the model-check counts below its budget (a snapshot only
+    observes: the run is the same without it)."""
     if algo == "qd" and "qd" in NAV_REPERTOIRES:
         return f"--snapshots {QD_SNAPSHOT}"
+    counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
+    if ALGORITHMS[algo].writes_model and counts:
+        return "--snapshots " + ",".join(str(n) for n in counts)
     return ""
+
+
+def model_checks():
+    return [PATH.model_check.format(algo=a, seed=s) for a in CHECKED for s in SEEDS]
 
 
 # --------------------------------------------------------------------------------------

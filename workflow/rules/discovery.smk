@@ -34,8 +34,8 @@ rule discover:
 
 
 rule discover_daqd:
-    """DA-QD on the omni task: the repertoire of Fig. 3 and the dynamics model reused by
-    Table I (transfer)."""
+    """DA-QD (and the invariant DA-QD) on the omni task: the repertoire of Fig. 3 and the
+    dynamics model reused by Table I (transfer), kept at the model-check counts too."""
     input:
         code=algorithm_sources("daqd"),
     output:
@@ -54,10 +54,11 @@ rule discover_daqd:
         mem_mb=lambda wc, attempt: 4000 * attempt,
     params:
         budget=lambda wc: BUDGET[wc.algo],
+        snapshots=lambda wc: omni_snapshot_args(wc.algo),
         config_json=lambda wc: to_json(discovery_config("omni", wc.algo)),
     shell:
         "daqd discover --task omni --algo {wildcards.algo} --budget {params.budget}"
-        " --seed {wildcards.seed} --workers {threads}"
+        " --seed {wildcards.seed} --workers {threads} {params.snapshots}"
         " --out {output.run} --model-out {output.model}"
         " --config-json {params.config_json:q} --no-progress"
         " > {log} 2>&1"
@@ -89,3 +90,28 @@ rule discover_forward:
         " --seed {wildcards.seed} --workers {threads}"
         " --out {output.run} --config-json {params.config_json:q} --no-progress"
         " > {log} 2>&1"
+
+
+rule model_check:
+    """A dynamics model on offspring it did not choose (daqd model-check): error,
+    amplification, equivariance, at every model snapshot of the run."""
+    input:
+        run=PATH.omni_run,
+        model=PATH.model,
+        code=stage_sources("model_check"),
+    output:
+        csv=PATH.model_check,
+    log:
+        "logs/model_check/{algo}_seed{seed}.log",
+    benchmark:
+        "benchmarks/model_check/{algo}_seed{seed}.tsv"
+    wildcard_constraints:
+        algo=_one_of(MODEL_WRITERS),
+    conda:
+        "../envs/daqd.yaml"
+    threads: WORKERS
+    params:
+        offspring=MODEL_CHECK["offspring"],
+    shell:
+        "daqd model-check --model {input.model} --run {input.run} --offspring {params.offspring}"
+        " --workers {threads} --out {output.csv} > {log} 2>&1"

@@ -22,6 +22,7 @@ required:
 - sample_efficiency
 - continual
 - navigation
+- model_check
 $defs:
   pos_int:
     type: integer
@@ -734,5 +735,24 @@ properties:
           - reality-gap
       trial:
         $ref: '#/$defs/navigation_trial'
+  model_check:
+    description: 'daqd model-check: every dynamics model on skills it did not choose'
+    type: object
+    additionalProperties: false
+    required:
+    - offspring
+    - snapshots
+    properties:
+      offspring:
+        description: unselected offspring per run (daqd model-check --offspring)
+        $ref: '#/$defs/pos_int'
+      snapshots:
+        description: real-evaluation counts at which each model writer keeps its model for the check (counts
+          at or beyond its budget are skipped); the final model is always checked
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          $ref: '#/$defs/pos_int'
   render:
     $ref: '#/$defs/render'

@@ -39,7 +39,8 @@ FORMAT_VERSIONS = {
     #    instead of cutting it (a run with snapshots is the run without them)
     "daqd.run": 3,
     # 2: weights initialised from the run's own torch stream
-    "daqd.dynamics_model": 2,
+    # 3: states with body-frame base velocities (DART's); the config's state and disagreement
+    "daqd.dynamics_model": 3,
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
     # 3: incremental: a main file (the state without the replay ring) + an episode store (RowFile)
@@ -53,6 +54,8 @@ FORMAT_VERSIONS = {
 OLDER_VERSIONS = {
     ("daqd.run", 2): "it has no per-evaluation /curve and its snapshots cut their batches; "
                      "rerun the discovery stage that wrote it",
+    ("daqd.dynamics_model", 2): "it was learnt on states with world-frame base velocities; "
+                                "rerun the DA-QD stage that wrote it",
 }
 
 

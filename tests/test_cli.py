@@ -51,6 +51,28 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
     assert sha256(out) == sha256(whole), (h5_differences(out, whole), done.stderr)
     assert not ckpt.exists()  # cleaned up once the run file is written
 
+    if algo == "qd":
+        # a snapshot observes: without --snapshots (the real simulator) every dataset but
+        # /snapshots is the same, the per-evaluation /curve included
+        import h5py
+        import numpy as np
+
+        plain = tmp_path / "plain.h5"
+        subprocess.run([a for a in _discover(plain, algo=algo) if a not in ("--snapshots", "200")], check=True,
+                       capture_output=True)
+
+        def datasets(path):
+            with h5py.File(path, "r") as f:
+                found = {}
+                f.visititems(lambda k, v: found.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+                return found
+
+        a, b = datasets(plain), datasets(out)
+        assert sorted(a) == sorted(k for k in b if not k.startswith("snapshots/")) and "curve/qd_score" in a
+        for key, value in a.items():
+            np.testing.assert_array_equal(value, b[key], err_msg=key)
+        assert 200 not in a["metrics/n_evals"]  # 200 fell inside a batch
+
     info = json.loads(subprocess.run(DAQD + ["inspect", str(out), "--json"], check=True,
                                      capture_output=True, text=True).stdout)
     assert info["format"] == "daqd.run" and info["n_evals"] == 300

@@ -8,10 +8,8 @@
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
 # Budgets are sized for `snakemake -c2 results/table1.csv` in under an hour on a 2-core
-# machine (`daqd bench`: ~10 simulator evaluations/s per worker, ~180 imagined rollouts/s
-# and ~26 training steps/s for the [500, 500] ensemble). Measured for one seed with one core
-# partly busy elsewhere: DA-QD 4.7 min, transfer 1 min, QD (Upp. Baseline) 8.6 min,
-# QD (Equivalent) 0.5 min, 15 min in all; about half of that on two free cores.
+# machine; the measured job times are in results/reference/job_times.csv and README "Speed"
+# (`daqd bench` measures this machine's rates).
 
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]

@@ -1,8 +1,14 @@
 """Artefacts -> tables. Every number here is read from a run, transfer or
-navigation-trial file, and the file it came from is listed beside it."""
+navigation-trial file, and the file it came from is listed beside it.
+
+Each table first checks that its inputs belong together (``InputError``, naming the
+files): every file once, each seed once per algorithm or role, the task and
+algorithm each role needs, and the same simulator and archive where one comparison
+needs them (see each reader's docstring for what it checks)."""
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 
@@ -34,6 +40,60 @@ def written_files(table: str, out) -> list[Path]:
     return [out] + [out.with_suffix(s) if s.startswith(".") else out.with_name(out.stem + s) for s in COMPANIONS[table]]
 
 
+class InputError(ValueError):
+    """The inputs of a table do not belong together; the message names the files."""
+
+
+def _file_key(path):
+    """A file's identity: device and inode where it exists (a link is the file), else its resolved path."""
+    real = os.path.realpath(path)
+    try:
+        st = os.stat(real)
+    except OSError:
+        return real
+    return st.st_dev, st.st_ino
+
+
+def check_each_once(paths, what: str) -> None:
+    """Refuse a file given twice (by another name or a link too)."""
+    seen = {}
+    for path in paths:
+        key = _file_key(path)
+        if key in seen:
+            raise InputError(f"{what}: {seen[key]} and {path} are the same file; give each file once")
+        seen[key] = path
+
+
+def check_unique(items, what: str) -> None:
+    """Refuse two files with the same key: ``items`` is a list of (key text, path)."""
+    seen = {}
+    for key, path in items:
+        if key in seen:
+            raise InputError(f"{what}: {seen[key]} and {path} are both {key}; give each once")
+        seen[key] = path
+
+
+#: the config sections every run of one comparison must share: the same robot and the
+#: same archive (l, eps, k), or the repertoires are not comparable
+SHARED_SECTIONS = ("sim", "archive")
+
+
+def check_same_config(items, what: str, sections=SHARED_SECTIONS) -> None:
+    """Refuse files that record different values of a shared section: ``items`` is a list
+    of (path, config); a file that does not record a section (MAP-Elites has no
+    ``archive``) is not compared on it."""
+    for section in sections:
+        recorded = [(path, config[section]) for path, config in items if section in config]
+        for path, value in recorded[1:]:
+            first_path, first = recorded[0]
+            if value != first:
+                keys = sorted(k for k in set(first) | set(value) if first.get(k) != value.get(k)) \
+                    if isinstance(first, dict) and isinstance(value, dict) else []
+                differ = f" ({', '.join(f'{section}.{k}' for k in keys)})" if keys else ""
+                raise InputError(f"{what}: {first_path} and {path} were run with different {section} "
+                                 f"settings{differ}; one comparison needs one {section}")
+
+
 def _run_row(path) -> tuple[int, dict]:
     """(seed, Table I values) of a forward QD run file."""
     run = h5.read_run(path)
@@ -41,10 +101,80 @@ def _run_row(path) -> tuple[int, dict]:
                       "mean_return": float(run.fitness.mean()), "repertoire_size": len(run.fitness)}
 
 
+def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
+    """Refuse Table I inputs that do not belong together (``InputError``, naming the files):
+
+    - every file once, in one role;
+    - each seed once per role (--transfer, --qd-equivalent, --qd-upper);
+    - QD (Equivalent) and QD (Upp. Baseline) are forward-task QD runs (not an omni run,
+      not DA-QD);
+    - QD (Equivalent)'s budget came from the transfer it is paired with: a run written by
+      ``discover --budget-from`` records that transfer (its ``budget_from`` attribute: seed,
+      imagined size, SHA-256), which must be the --transfer file of its seed, and its
+      budget that transfer's imagined size; runs with a fixed ``--budget`` (the paper
+      preset's 3,000) must all have the same budget, and the two kinds are not mixed;
+    - QD (Upp. Baseline) has a fixed budget (none from a transfer);
+    - transfers and QD runs share the simulator and forward archive settings.
+    """
+    from daqd.transfer import file_sha256
+
+    roles = [("--transfer", p) for p in transfers] + [("--qd-equivalent", p) for p in qd_equivalent] + \
+        [("--qd-upper", p) for p in qd_upper]
+    check_each_once([p for _, p in roles], "table1")
+    headers = {}
+    for flag, path in roles:
+        headers[flag, path] = h5.read_file(path, "daqd.transfer" if flag == "--transfer" else "daqd.run", datasets=False)
+    by_seed = {}
+    for path in transfers:
+        by_seed[headers["--transfer", path].seed] = path
+    for flag, paths in (("--transfer", transfers), ("--qd-equivalent", qd_equivalent), ("--qd-upper", qd_upper)):
+        check_unique([(f"seed {headers[flag, p].seed}", p) for p in paths], f"table1 {flag}")
+    for flag, row in (("--qd-equivalent", "QD (Equivalent)"), ("--qd-upper", "QD (Upp. Baseline)")):
+        for path in qd_equivalent if flag == "--qd-equivalent" else qd_upper:
+            attrs = headers[flag, path].attrs
+            if (attrs.get("task"), attrs.get("algo")) != ("forward", "qd"):
+                raise InputError(f"table1 {flag} {path} is a {attrs.get('task')}-task {attrs.get('algo')} run; "
+                                 f"{row} is a forward-task QD run (daqd discover --task forward --algo qd)")
+            source = h5.attr_json(attrs, "budget_from")
+            if flag == "--qd-upper" and source is not None:
+                raise InputError(f"table1 --qd-upper {path} took its budget from the transfer {source.get('file')}: "
+                                 "that is a QD (Equivalent) run; QD (Upp. Baseline) has a fixed --budget")
+            if flag == "--qd-equivalent" and source is not None:
+                seed = headers[flag, path].seed
+                paired = by_seed.get(seed)  # the transfer of its own seed
+                if paired is None:
+                    raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from the transfer "
+                                     f"{source.get('file')}, and no --transfer file is of seed {seed}")
+                if source.get("sha256") != file_sha256(paired):
+                    raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from "
+                                     f"{source.get('file')} (seed {source.get('seed')}), not from --transfer {paired} "
+                                     f"of its seed: rerun it with --budget-from {paired}")
+                size = int(headers["--transfer", paired].attrs["imagined_size"])
+                if int(attrs["budget"]) != size:
+                    raise InputError(f"table1 --qd-equivalent {path} has budget {attrs['budget']}, but its transfer "
+                                     f"{paired} imagined {size} skills")
+    fixed = {p: int(headers["--qd-equivalent", p].attrs["budget"]) for p in qd_equivalent
+             if h5.attr_json(headers["--qd-equivalent", p].attrs, "budget_from") is None}
+    if fixed and len(fixed) < len(qd_equivalent):
+        sourced = next(p for p in qd_equivalent if p not in fixed)
+        raise InputError(f"table1 --qd-equivalent: {sourced} took its budget from a transfer, {next(iter(fixed))} "
+                         "has a fixed --budget (or predates the budget_from record): give runs of one kind")
+    if len(set(fixed.values())) > 1:
+        first = next(iter(fixed))
+        other = next(p for p, n in fixed.items() if n != fixed[first])
+        raise InputError(f"table1 --qd-equivalent: {first} has budget {fixed[first]}, {other} {fixed[other]}, and "
+                         "neither records a transfer it "
+                         "came from: QD (Equivalent) has one fixed budget, or each seed's from its transfer "
+                         "(discover --budget-from)")
+    check_same_config([(p, headers[f, p].config) for f, p in roles], "table1")
+
+
 def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
-    """One row per (line of Table I, seed), with the source file."""
+    """One row per (line of Table I, seed), with the source file; the inputs are
+    checked first (:func:`check_table1_inputs`)."""
     from daqd.transfer import table_rows
 
+    check_table1_inputs(transfers, qd_equivalent, qd_upper)
     records = []
     for path in transfers:
         seed, rows = table_rows(path)
@@ -125,9 +255,26 @@ EFFICIENCY_METRICS = ("size", "qd_score", "coverage", "max_fitness")
 EMPTY_ARCHIVE = {"size": 0.0, "qd_score": 0.0, "coverage": 0.0, "max_fitness": np.nan}
 
 
-def sample_efficiency_long(runs) -> pd.DataFrame:
+def check_omni_runs(runs, what: str) -> None:
+    """Refuse runs that are not one Fig. 3 comparison (``InputError``, naming the files):
+    every file once, every run an omni-task run, each (algorithm, seed) once, and one
+    simulator and one archive (l, eps, k) for all runs that record them. Reads the
+    files' headers only."""
+    check_each_once(runs, what)
+    headers = [h5.read_file(path, "daqd.run", datasets=False) for path in runs]
+    for h in headers:
+        if h.attrs.get("task") != "omni":
+            raise InputError(f"{what}: {h.path} is a {h.attrs.get('task')}-task {h.attrs.get('algo')} run; "
+                             "Fig. 3 compares omni-task runs (daqd discover --task omni)")
+    check_unique([(f"{h.attrs.get('algo')} seed {h.seed}", h.path) for h in headers], what)
+    check_same_config([(h.path, h.config) for h in headers], what)
+
+
+def sample_efficiency_long(runs, what: str = "sample-efficiency") -> pd.DataFrame:
     """Every real evaluation of every run (the run file's ``/curve``): algorithm,
-    seed, n_evals and the repertoire's metrics after that evaluation."""
+    seed, n_evals and the repertoire's metrics after that evaluation. The runs are
+    checked first (:func:`check_omni_runs`)."""
+    check_omni_runs(runs, what)
     frames = []
     for path in runs:
         run = h5.read_run(path)
@@ -313,7 +460,7 @@ def ratio_markdown(table: pd.DataFrame) -> str:
 
 
 def write_sample_efficiency_ratio(runs, out) -> pd.DataFrame:
-    table = sample_efficiency_ratio(sample_efficiency_long(runs))
+    table = sample_efficiency_ratio(sample_efficiency_long(runs, "sample-efficiency-ratio"))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic.write_csv(table, out, index=False)
@@ -371,11 +518,17 @@ def navigation_markdown(df: pd.DataFrame) -> str:
 
 
 def navigation(trials) -> pd.DataFrame:
+    """One row per trial file. Refused (``InputError``, naming the files): a file given
+    twice, and two trials of one (repertoire, damage, world, seed). Trials of one table
+    are not required to share their navigation settings (not checked)."""
+    check_each_once(trials, "navigation")
     records = []
     for path in trials:
         content = h5.read_file(path, "daqd.navigation_trial")
         s = h5.attr_json(content.attrs, "summary")
         records.append({**{k: s.get(k) for k in NAVIGATION_COLUMNS[:-1]}, "source": str(path)})
+    check_unique([(f"the trial of repertoire {r['repertoire']}, damage {r['damage']}, world {r['world']}, "
+                   f"seed {r['seed']}", r["source"]) for r in records], "navigation")
     return pd.DataFrame.from_records(records, columns=NAVIGATION_COLUMNS)
 
 

@@ -226,18 +226,19 @@ def cmd_discover(args):
     if (args.budget is None) == (args.budget_from is None):
         raise ConfigError("give --budget N or --budget-from TRANSFER.h5" + (", not both" if args.budget else ""))
     stage = DiscoverStage(_stage_config(args))
-    budget = args.budget
+    budget, budget_from = args.budget, None
     if args.budget_from:
-        from daqd.transfer import imagined_archive_size
+        from daqd.transfer import budget_source
 
-        budget = imagined_archive_size(args.budget_from)
+        budget_from = budget_source(args.budget_from)
+        budget = budget_from["imagined_size"]
         logging.info("budget from %s: %d evaluations", args.budget_from, budget)
     if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
         args.task, args.algo, budget, args.seed, args.out, stage=stage, snapshots=args.snapshots,
         workers=args.workers, model_out=args.model_out, progress=not args.no_progress,
-        checkpoint_every_s=args.checkpoint_every,
+        checkpoint_every_s=args.checkpoint_every, budget_from=budget_from,
     )
     print(args.out)
 
@@ -276,7 +277,8 @@ def _add_discover(sub):
     p.add_argument("--algo", choices=list(ALGORITHMS), required=True, help=_algorithm_help())
     p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
     p.add_argument("--budget-from", metavar="TRANSFER.h5",
-                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
+                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
+                        "the run file records that transfer (attribute budget_from), which Table I checks")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
     p.add_argument("--threads", type=_thread_count, default=None,

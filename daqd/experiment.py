@@ -119,8 +119,11 @@ def discover(
     model_out=None,
     progress: bool = True,
     checkpoint_every_s: float = 60.0,
+    budget_from: dict | None = None,
 ) -> Path:
-    """Run one discovery stage and write ``out`` (and ``model_out`` for DA-QD)."""
+    """Run one discovery stage and write ``out`` (and ``model_out`` for DA-QD).
+    ``budget_from``: the transfer the budget came from (``daqd.transfer.budget_source``),
+    recorded as the run file's ``budget_from`` attribute."""
     from daqd.hexapod.evaluator import Evaluator
 
     spec = get_algorithm(algo)
@@ -157,7 +160,7 @@ def discover(
                 last_ckpt = time.monotonic()
         bar.close()
 
-    write_run(out, run, config)
+    write_run(out, run, config, budget_from=budget_from)
     if model_out is not None:
         write_model(model_out, surrogate, config, seed, run.model_snapshots)
     ckpt.discard()
@@ -179,7 +182,7 @@ def _postfix(row: dict, algo: str) -> dict:
     return post
 
 
-def write_run(out: Path, run: Discovery, config: dict) -> Path:
+def write_run(out: Path, run: Discovery, config: dict, budget_from: dict | None = None) -> Path:
     arrays = {
         "archive": archive_arrays(run.archive),
         "snapshots": {f"eval_{k}": v for k, v in sorted(run.snapshots.items())},
@@ -201,6 +204,8 @@ def write_run(out: Path, run: Discovery, config: dict) -> Path:
         "curve_columns": list(CURVE_COLUMNS),
         "sources": list(SOURCES),
     }
+    if budget_from is not None:  # discover --budget-from: the transfer it is paired with in Table I
+        attrs["budget_from"] = budget_from
     return h5.write_file(out, "daqd.run", arrays, attrs=attrs, config=config, seed=run.seed)
 
 

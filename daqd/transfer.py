@@ -161,6 +161,25 @@ def imagined_archive_size(path) -> int:
     return int(content.attrs["imagined_size"])
 
 
+def file_sha256(path) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def budget_source(path) -> dict:
+    """What a QD (Equivalent) run records of the transfer its budget came from (its run
+    file's ``budget_from`` attribute), so that Table I pairs it with that very file:
+    the path given, the transfer's seed, its imagined size (the budget) and SHA-256."""
+    content = h5.read_file(path, "daqd.transfer", datasets=False)
+    return {"file": str(path), "seed": content.seed, "imagined_size": int(content.attrs["imagined_size"]),
+            "sha256": file_sha256(path)}
+
+
 def table_rows(path) -> tuple[int, dict[str, dict]]:
     """(seed, this seed's rows of Table I) stored in a transfer file."""
     content = h5.read_file(path, "daqd.transfer")

@@ -409,3 +409,22 @@ def test_pybullet_prints_no_banner():
     done = subprocess.run([sys.executable, "-c", "import daqd.hexapod.sim, daqd.render; print('imported')"],
                           check=True, capture_output=True, text=True)
     assert done.stdout.strip() == "imported" and "build time" not in done.stderr and done.stderr == "", done.stderr
+
+
+def test_budget_from_records_the_transfer_it_came_from(tmp_path, monkeypatch):
+    # what Table I pairs QD (Equivalent) by (daqd.aggregate.check_table1_inputs)
+    import numpy as np
+
+    import daqd.experiment
+    from daqd import h5
+    from daqd.transfer import file_sha256
+
+    transfer = h5.write_file(tmp_path / "t.h5", "daqd.transfer", {"x": np.zeros(1)}, attrs={"imagined_size": 42},
+                             seed=3)
+    called = {}
+    monkeypatch.setattr(daqd.experiment, "discover", lambda *a, **kw: called.update(args=a, kwargs=kw))
+    assert main(["discover", "--task", "forward", "--algo", "qd", "--budget-from", str(transfer), "--seed", "3",
+                 "--out", str(tmp_path / "r.h5"), "--no-progress"]) == 0
+    assert called["args"][2] == 42
+    assert called["kwargs"]["budget_from"] == {"file": str(transfer), "seed": 3, "imagined_size": 42,
+                                               "sha256": file_sha256(transfer)}

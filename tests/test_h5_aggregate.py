@@ -1,3 +1,5 @@
+import os
+
 import h5py
 import numpy as np
 import pandas as pd
@@ -292,6 +294,7 @@ def test_each_table_writes_exactly_the_files_the_cli_checks(tmp_path, capsys):
 
     runs = {a: write_run(tmp_path / f"{a}.h5", small_run(0, 400, algo=a), {}) for a in ("qd", "daqd")}
     forward = write_run(tmp_path / "fwd.h5", small_run(0, 300, task="forward"), {})
+    upper = write_run(tmp_path / "up.h5", small_run(0, 400, task="forward"), {})
     transfer = tmp_path / "t.h5"
     _fake_transfer(transfer, 0, {"DA-QD": {"evaluations": 100, "best_return": 0.1, "mean_return": 0.05,
                                            "repertoire_size": 10}})
@@ -300,7 +303,7 @@ def test_each_table_writes_exactly_the_files_the_cli_checks(tmp_path, capsys):
                "actions": 7, "collisions": 0, "contacts": 0, "final_distance": 0.1, "repertoire_size": 5}
     h5.write_file(trial, "daqd.navigation_trial", {"poses": np.zeros((1, 3))}, attrs={"summary": summary}, seed=0)
     commands = {
-        "table1": ["--transfer", str(transfer), "--qd-equivalent", str(forward), "--qd-upper", str(forward)],
+        "table1": ["--transfer", str(transfer), "--qd-equivalent", str(forward), "--qd-upper", str(upper)],
         "sample-efficiency": ["--runs", str(runs["qd"]), str(runs["daqd"])],
         "sample-efficiency-ratio": ["--runs", str(runs["qd"]), str(runs["daqd"])],
         "navigation": ["--trials", str(trial)],
@@ -309,3 +312,141 @@ def test_each_table_writes_exactly_the_files_the_cli_checks(tmp_path, capsys):
         out = tmp_path / table / "t.csv"
         assert main(["aggregate", table, *args, "--out", str(out)]) == 0, capsys.readouterr().err
         assert sorted(out.parent.iterdir()) == sorted(written_files(table, out)), table
+
+
+# -- the aggregators check what they are given -------------------------------------------
+
+
+def _aggregate(capsys, table, *args):
+    """(exit code, stderr) of ``daqd aggregate TABLE ARGS``."""
+    from daqd.cli import main
+
+    code = main(["aggregate", table, *map(str, args)])
+    return code, capsys.readouterr().err.strip()
+
+
+def _refused(code, err, *named):
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert all(str(n) in err for n in named), err
+
+
+FIG3_CASES = {
+    # case -> the runs given (name: (algo, seed, task, config)) and the names the refusal gives
+    "forward-run": ({"qd": ("qd", 0, "omni", {}), "fwd": ("qd", 1, "forward", {})}, ("fwd", "forward-task")),
+    "seed-twice": ({"a": ("daqd", 0, "omni", {}), "b": ("daqd", 0, "omni", {}), "qd": ("qd", 0, "omni", {})},
+                   ("a", "b", "daqd seed 0")),
+    "same-file": ({"qd": ("qd", 0, "omni", {}), "daqd": ("daqd", 0, "omni", {}), "again": "daqd"},
+                  ("daqd", "again", "same file")),
+    "archive-l": ({"qd": ("qd", 0, "omni", {"archive": {"l": 0.01}}), "daqd": ("daqd", 0, "omni", {"archive": {"l": 0.02}})},
+                  ("qd", "daqd", "archive.l")),
+}
+
+
+@pytest.mark.parametrize("table", ["sample-efficiency", "sample-efficiency-ratio"])
+@pytest.mark.parametrize("case", list(FIG3_CASES))
+def test_fig3_inputs_that_do_not_belong_together_are_refused(tmp_path, capsys, table, case):
+    specs, named = FIG3_CASES[case]
+    paths = {}
+    for name, spec in specs.items():
+        if isinstance(spec, str):  # another name of the same file
+            paths[name] = tmp_path / f"{name}.h5"
+            os.link(paths[spec], paths[name])
+            continue
+        algo, seed, task, config = spec
+        paths[name] = write_run(tmp_path / f"{name}.h5", small_run(seed, 300, task=task, algo=algo), config)
+    out = tmp_path / "out" / "se.csv"
+    code, err = _aggregate(capsys, table, "--runs", *paths.values(), "--out", out)
+    _refused(code, err, *[paths[n] if n in paths else n for n in named])
+    assert not out.parent.exists()
+
+
+def _transfer(path, seed, imagined=300):
+    rows = {"DA-QD": {"evaluations": imagined, "best_return": 0.1, "mean_return": 0.05, "repertoire_size": 10},
+            "DA-QD (20-shot)": {"evaluations": 20, "best_return": 0.3, "mean_return": 0.1, "repertoire_size": None},
+            "DA-QD (0-shot)": {"evaluations": 1, "best_return": 0.2, "mean_return": None, "repertoire_size": None}}
+    h5.write_file(path, "daqd.transfer", {"x": np.zeros(1)}, attrs={"imagined_size": imagined, "summary": rows},
+                  seed=seed)
+    return path
+
+
+def _table1_files(tmp_path, case):
+    """(transfers, QD (Equivalent) runs, QD (Upp. Baseline) runs) for two seeds: QD
+    (Equivalent) with its budget from its transfer, except where ``case`` breaks it."""
+    from daqd.transfer import budget_source
+
+    transfers = [_transfer(tmp_path / f"t{s}.h5", s, imagined=300 + 100 * s) for s in range(2)]
+    equiv, upper = [], []
+    for s in range(2):
+        source = budget_source(transfers[s])
+        algo, task, budget = "qd", "forward", source["imagined_size"]
+        if case == "omni-daqd-equivalent" and s == 1:
+            algo, task = "daqd", "omni"
+        if case == "other-transfer" and s == 1:
+            source = budget_source(_transfer(tmp_path / "elsewhere/t1.h5", 1, imagined=400 + 1))
+            budget = source["imagined_size"]
+        if case == "budget-not-imagined-size" and s == 1:
+            budget += 100
+        if case == "fixed-budgets-differ":
+            source, budget = None, 300 + s
+        equiv.append(write_run(tmp_path / f"eq{s}.h5", small_run(s, budget, task=task, algo=algo), {},
+                               budget_from=source))
+        algo, task = ("daqd", "omni") if case == "omni-daqd-upper" and s == 0 else ("qd", "forward")
+        upper.append(write_run(tmp_path / f"up{s}.h5", small_run(s, 800, task=task, algo=algo), {},
+                               budget_from=budget_source(transfers[s]) if case == "upper-from-transfer" else None))
+    if case == "seed-twice":
+        equiv[1] = write_run(tmp_path / "eq1.h5", small_run(0, 300, task="forward"), {},
+                             budget_from=budget_source(transfers[0]))
+    if case == "same-file-two-roles":
+        upper[1] = equiv[1]
+    return transfers, equiv, upper
+
+
+TABLE1_CASES = {
+    "omni-daqd-equivalent": ("eq1.h5", "omni-task daqd run", "QD (Equivalent)"),
+    "omni-daqd-upper": ("up0.h5", "omni-task daqd run", "QD (Upp. Baseline)"),
+    "other-transfer": ("eq1.h5", "elsewhere/t1.h5", "t1.h5"),
+    "budget-not-imagined-size": ("eq1.h5", "budget 500", "imagined 400"),
+    "fixed-budgets-differ": ("eq0.h5", "eq1.h5", "budget 300"),
+    "upper-from-transfer": ("up0.h5", "t0.h5", "QD (Equivalent) run"),
+    "seed-twice": ("eq0.h5", "eq1.h5", "seed 0"),
+    "same-file-two-roles": ("eq1.h5", "same file"),
+}
+
+
+def test_table1_pairs_each_qd_equivalent_run_with_its_transfer(tmp_path, capsys):
+    transfers, equiv, upper = _table1_files(tmp_path, "paired")
+    assert h5.attr_json(h5.read_file(equiv[1], datasets=False).attrs, "budget_from")["imagined_size"] == 400
+    code, err = _aggregate(capsys, "table1", "--transfer", *transfers, "--qd-equivalent", *equiv,
+                           "--qd-upper", *upper, "--out", tmp_path / "table1.csv")
+    assert code == 0, err
+    long = pd.read_csv(tmp_path / "table1_long.csv")
+    assert sorted(long[long.algorithm == "QD (Equivalent)"].evaluations) == [300, 400]
+
+
+@pytest.mark.parametrize("case", list(TABLE1_CASES))
+def test_table1_inputs_that_do_not_belong_together_are_refused(tmp_path, capsys, case):
+    transfers, equiv, upper = _table1_files(tmp_path, case)
+    out = tmp_path / "out" / "table1.csv"
+    code, err = _aggregate(capsys, "table1", "--transfer", *transfers, "--qd-equivalent", *equiv,
+                           "--qd-upper", *upper, "--out", out)
+    _refused(code, err, *TABLE1_CASES[case])
+    assert not out.parent.exists()
+
+
+def _trial(path, **summary):
+    base = {"repertoire": "qd", "damage": "none", "world": "sim", "seed": 0, "success": True, "termination": "goal",
+            "actions": 7, "collisions": 0, "contacts": 0, "final_distance": 0.1, "repertoire_size": 5}
+    h5.write_file(path, "daqd.navigation_trial", {"poses": np.zeros((1, 3))}, attrs={"summary": {**base, **summary}},
+                  seed=0)
+    return path
+
+
+def test_navigation_counts_each_trial_once(tmp_path, capsys):
+    a, b = _trial(tmp_path / "a.h5"), _trial(tmp_path / "b.h5", seed=1)
+    out = tmp_path / "out" / "nav.csv"
+    _refused(*_aggregate(capsys, "navigation", "--trials", a, b, a, "--out", out), a, "same file")
+    c = _trial(tmp_path / "c.h5", seed=1, actions=9)  # the same trial as b, by another file
+    _refused(*_aggregate(capsys, "navigation", "--trials", a, b, c, "--out", out), b, c, "damage none, world sim, seed 1")
+    assert not out.parent.exists()
+    code, err = _aggregate(capsys, "navigation", "--trials", a, b, "--out", out)
+    assert code == 0 and len(pd.read_csv(out)) == 2, err

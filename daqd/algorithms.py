@@ -162,7 +162,8 @@ def sections_of(name: str) -> tuple[str, ...]:
 def typed_sections(name: str, task, stage: dict) -> dict:
     """The validated dataclass of every section algorithm ``name`` reads, from
     the stage config ``stage`` (section -> mapping); unknown sections are errors,
-    known sections the algorithm does not read are ignored."""
+    and so are unknown keys or bad values in a known section the algorithm does not
+    read (checked, then left out)."""
     from daqd.config import ConfigError, from_dict
 
     unknown = sorted(set(stage) - set(CONFIG_SECTIONS))
@@ -170,6 +171,8 @@ def typed_sections(name: str, task, stage: dict) -> dict:
         raise ConfigError(f"unknown config section{'s' if len(unknown) > 1 else ''} {unknown}; "
                           f"known: {sorted(CONFIG_SECTIONS)}")
     typed = {s: from_dict(CONFIG_SECTIONS[s], stage.get(s), s) for s in sections_of(name)}
+    for s in sorted(set(stage) - set(typed)):
+        from_dict(CONFIG_SECTIONS[s], stage[s], s)  # a typo is an error even where it would change nothing
     # task-dependent defaults are resolved here, so the run file records the values used
     for section in ("archive", "grid"):
         if section in typed:

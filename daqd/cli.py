@@ -39,6 +39,8 @@ def _stage_config(args) -> dict:
             raise ConfigError(f"--config {path}: not a file")
         try:
             data = yaml.safe_load(path.read_text()) or {}
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"--config {path}: not a text file (YAML or JSON): byte {e.start} is not UTF-8") from None
         except yaml.YAMLError as e:
             where = getattr(e, "problem_mark", None)
             at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
@@ -140,7 +142,8 @@ def _int_list(text: str) -> list[int]:
 
 def check_output(path, flag: str = "--out") -> Path:
     """Refuse, before any compute, an output the run could not write at the end:
-    a directory, a path under a regular file, or one in a directory we may not write."""
+    a directory, a path under a regular file, or one in a directory where no file can
+    be created (probed by creating one)."""
     from daqd.config import ConfigError
 
     if not str(path).strip():  # Path("") is "." (the current directory)
@@ -153,9 +156,24 @@ def check_output(path, flag: str = "--out") -> Path:
         parent = parent.parent
     if not parent.is_dir():
         raise ConfigError(f"{flag} {path}: {parent} is a file, not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {path}: cannot write in {parent} (permission denied)")
+    _probe_directory(parent, f"{flag} {path}")
     return path
+
+
+def _probe_directory(folder: Path, what: str) -> None:
+    """Create and remove a temporary file in ``folder``: whether a file can be written
+    there (``os.access`` says yes to root everywhere, /proc and read-only mounts included)."""
+    import tempfile
+
+    from daqd.config import ConfigError
+
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".daqd-probe-", dir=folder)
+    except OSError as e:
+        reason = "permission denied" if isinstance(e, PermissionError) else (e.strerror or str(e))
+        raise ConfigError(f"{what}: cannot create a file in {folder} ({reason})") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def _identity(path) -> tuple[str, tuple[int, int] | None]:

@@ -428,3 +428,41 @@ def test_budget_from_records_the_transfer_it_came_from(tmp_path, monkeypatch):
     assert called["args"][2] == 42
     assert called["kwargs"]["budget_from"] == {"file": str(transfer), "seed": 3, "imagined_size": 42,
                                                "sha256": file_sha256(transfer)}
+
+
+@pytest.mark.parametrize("algo, config, key", [("qd", {"ensemble": {"hiddn": 1}}, "hiddn"),
+                                               ("daqd", {"invariant": {"heading_stat": True}}, "heading_stat"),
+                                               ("map-elites", {"archive": {"l": -1}}, "archive.l")])
+def test_sections_the_algorithm_does_not_read_are_checked_too(tmp_path, capsys, algo, config, key):
+    out = tmp_path / "r.h5"
+    code = main(["discover", "--algo", algo, "--budget", "10", "--out", str(out), "--no-progress",
+                 "--config-json", json.dumps(config)])
+    err = capsys.readouterr().err
+    assert code == 2 and key in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_a_binary_config_file_is_named(tmp_path, capsys):
+    binary = tmp_path / "config.yaml"
+    binary.write_bytes(b"\x89HDF\r\n\x1a\n\xff\xfe\x00\x00")
+    code = main(["discover", "--algo", "qd", "--budget", "10", "--out", str(tmp_path / "r.h5"), "--no-progress",
+                 "--config", str(binary)])
+    err = capsys.readouterr().err
+    assert code == 2 and str(binary) in err and "not a text file" in err and "codec" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="no /proc")
+def test_an_output_where_no_file_can_be_created_is_refused_before_compute(tmp_path, capsys, monkeypatch):
+    import daqd.experiment
+
+    # as root sees it: os.access says yes to every directory, /proc included
+    monkeypatch.setattr(os, "access", lambda *a, **kw: True)
+    monkeypatch.setattr(daqd.experiment, "discover", lambda *a, **kw: pytest.fail("computed before refusing"))
+    code = main(["discover", "--algo", "qd", "--budget", "10", "--out", "/proc/run.h5", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "/proc/run.h5" in err and "cannot create a file in /proc" in err, err
+    # the probe leaves nothing behind where it may write
+    assert main(["aggregate", "navigation", "--trials", str(tmp_path / "missing.h5"),
+                 "--out", str(tmp_path / "new" / "nav.csv")]) == 2
+    assert list(tmp_path.iterdir()) == []

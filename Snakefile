@@ -8,7 +8,7 @@
 #
 # Rules live in workflow/rules/*.smk; every stage calls the `daqd` CLI (pip install -e .).
 
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("9.0")
 
@@ -16,12 +16,10 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml")
-
-
 report: "workflow/report/workflow.rst"
 
 
+# validates the config against workflow/schemas/config.schema.yaml first
 include: "workflow/rules/common.smk"
 include: "workflow/rules/discovery.smk"
 include: "workflow/rules/transfer.smk"

@@ -244,6 +244,26 @@ def test_bad_config_stops_with_a_message_naming_it(wf, override, named):
     assert named in proc.stdout, proc.stdout
 
 
+@pytest.mark.parametrize("override, named", [
+    ({"seed": [0]}, ["(top level)", "'seed' was unexpected", "additionalProperties"]),
+    ({"discovery": {"batch_sise": 200}}, ["discovery:", "'batch_sise' was unexpected", "additionalProperties"]),
+    ({"navigation": {"damages": [7]}}, ["navigation.damages[0]: 7", "oneOf"]),
+])
+def test_a_schema_error_names_the_key_and_the_rule_not_the_schema(wf, override, named):
+    proc = snakemake(wf, "-n", "--configfile", write_yaml(wf / "bad.yaml", override), check=False)
+    assert proc.returncode != 0 and all(n in proc.stdout for n in named), proc.stdout
+    assert len(proc.stdout.splitlines()) < 10 and "description" not in proc.stdout, proc.stdout
+
+
+@pytest.mark.parametrize("override, named", [({"seeds": [0, 2**63]}, "[0, 2^63)"),
+                                             ({"seeds": [2**64 + 1]}, "[0, 2^63)"),
+                                             ({"navigation": {"trial": {"maze": "nope"}}}, "unknown map 'nope'"),
+                                             ({"navigation": {"trial": {"maze": "no/such.txt"}}}, "no/such.txt")])
+def test_seeds_and_the_maze_are_checked_by_a_dry_run(wf, override, named):
+    proc = snakemake(wf, "-n", "--configfile", write_yaml(wf / "bad.yaml", override), check=False)
+    assert proc.returncode != 0 and named in proc.stdout, proc.stdout
+
+
 def test_values_the_package_refuses_stop_the_dry_run(wf):
     """The schema cannot say that physics_step must divide the 10 ms control step; the
     package's typed configs can, and the workflow asks them before any job."""

@@ -11,8 +11,32 @@ from types import SimpleNamespace
 
 from snakemake.exceptions import WorkflowError
 from snakemake.logging import logger
+from snakemake.utils import validate
 
 from daqd.algorithms import ALGORITHMS, sections_of
+
+
+def _validate_config(schema):
+    """validate() (which also fills in the schema's defaults), its error cut to the key,
+    the value and the schema's check it fails (jsonschema's message quotes the schema of
+    the whole section, 1,000 lines for a key at the top level)."""
+    from jsonschema.exceptions import ValidationError
+
+    try:
+        validate(config, schema)
+    except WorkflowError as e:
+        cause = e.__context__  # validate() raises its WorkflowError while handling the ValidationError
+        if not isinstance(cause, ValidationError):
+            raise
+        key = "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in cause.absolute_path)[1:] or "(top level)"
+        check = f"{cause.validator}: {cause.validator_value!r}"
+        message = cause.message if len(cause.message) <= 300 else cause.message[:300] + " ..."
+        raise WorkflowError(f"Error validating config file: {key}: {message} "
+                            f"(schema check {check if len(check) <= 120 else cause.validator})") from None
+
+
+# before anything below reads the config (validation fills in the defaults)
+_validate_config("../schemas/config.schema.yaml")
 
 # Every result path, once. Rules use these patterns as outputs; inputs and targets
 # fill them in with expand() or .format().
@@ -47,6 +71,10 @@ CHECKED = [a for a in OMNI_ALGOS if ALGORITHMS[a].writes_model]
 
 def _check_config():
     """Cross-field checks the JSON schema cannot express."""
+    # daqd's seeds: numpy's SeedSequence and an HDF5 int64 attribute (daqd.cli.MAX_SEED)
+    big = [s for s in SEEDS if not 0 <= s < 2**63]
+    if big:
+        raise WorkflowError(f"seeds: {big} outside [0, 2^63): daqd's seeds are integers in [0, 2^63)")
     needed = set(OMNI_ALGOS) | {"daqd"} | ({"qd"} if {"qd", "qd_upper"} & set(NAV_REPERTOIRES) else set())
     missing = sorted(needed - set(BUDGET))
     if missing:
@@ -84,8 +112,16 @@ def _check_with_package():
         from_dict(TransferStage, transfer_config())
         for damage in NAV_DAMAGES:
             from_dict(NavigationConfig, {**navigation_config(), "damage": list(parse_damage(damage))})
+        maze = from_dict(NavigationConfig, navigation_config()).maze
     except ConfigError as e:
         raise WorkflowError(f"config: {e}") from None
+    if NAV_REPERTOIRES:
+        from daqd.navigation.maze import MazeError, load_maze
+
+        try:
+            load_maze(maze)  # a shipped map's name or a map file (relative to the working directory)
+        except (MazeError, OSError) as e:
+            raise WorkflowError(f"config: navigation.trial.maze: {e}") from None
 
 
 

@@ -39,6 +39,8 @@ def _stage_config(args) -> dict:
             raise ConfigError(f"--config {path}: not a file")
         try:
             data = yaml.safe_load(path.read_text()) or {}
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"--config {path}: not a text file (YAML or JSON): byte {e.start} is not UTF-8") from None
         except yaml.YAMLError as e:
             where = getattr(e, "problem_mark", None)
             at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
@@ -140,7 +142,8 @@ def _int_list(text: str) -> list[int]:
 
 def check_output(path, flag: str = "--out") -> Path:
     """Refuse, before any compute, an output the run could not write at the end:
-    a directory, a path under a regular file, or one in a directory we may not write."""
+    a directory, a path under a regular file, or one in a directory where no file can
+    be created (probed by creating one)."""
     from daqd.config import ConfigError
 
     if not str(path).strip():  # Path("") is "." (the current directory)
@@ -153,9 +156,24 @@ def check_output(path, flag: str = "--out") -> Path:
         parent = parent.parent
     if not parent.is_dir():
         raise ConfigError(f"{flag} {path}: {parent} is a file, not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {path}: cannot write in {parent} (permission denied)")
+    _probe_directory(parent, f"{flag} {path}")
     return path
+
+
+def _probe_directory(folder: Path, what: str) -> None:
+    """Create and remove a temporary file in ``folder``: whether a file can be written
+    there (``os.access`` says yes to root everywhere, /proc and read-only mounts included)."""
+    import tempfile
+
+    from daqd.config import ConfigError
+
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".daqd-probe-", dir=folder)
+    except OSError as e:
+        reason = "permission denied" if isinstance(e, PermissionError) else (e.strerror or str(e))
+        raise ConfigError(f"{what}: cannot create a file in {folder} ({reason})") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def _identity(path) -> tuple[str, tuple[int, int] | None]:
@@ -226,18 +244,19 @@ def cmd_discover(args):
     if (args.budget is None) == (args.budget_from is None):
         raise ConfigError("give --budget N or --budget-from TRANSFER.h5" + (", not both" if args.budget else ""))
     stage = DiscoverStage(_stage_config(args))
-    budget = args.budget
+    budget, budget_from = args.budget, None
     if args.budget_from:
-        from daqd.transfer import imagined_archive_size
+        from daqd.transfer import budget_source
 
-        budget = imagined_archive_size(args.budget_from)
+        budget_from = budget_source(args.budget_from)
+        budget = budget_from["imagined_size"]
         logging.info("budget from %s: %d evaluations", args.budget_from, budget)
     if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
         args.task, args.algo, budget, args.seed, args.out, stage=stage, snapshots=args.snapshots,
         workers=args.workers, model_out=args.model_out, progress=not args.no_progress,
-        checkpoint_every_s=args.checkpoint_every,
+        checkpoint_every_s=args.checkpoint_every, budget_from=budget_from,
     )
     print(args.out)
 
@@ -276,7 +295,8 @@ def _add_discover(sub):
     p.add_argument("--algo", choices=list(ALGORITHMS), required=True, help=_algorithm_help())
     p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
     p.add_argument("--budget-from", metavar="TRANSFER.h5",
-                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent))")
+                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
+                        "the run file records that transfer (attribute budget_from), which Table I checks")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
     p.add_argument("--threads", type=_thread_count, default=None,

@@ -100,7 +100,8 @@ def test_schema_structure(schema):
     names = list(ALGORITHMS)
     props = schema["properties"]
     assert list(props) == ["seeds", "workers", "sim", "tasks", "grid", "discovery", "ensemble", "training",
-                           "direct", "invariant", "sample_efficiency", "continual", "navigation", "render"]
+                           "direct", "invariant", "sample_efficiency", "continual", "navigation", "model_check",
+                           "render"]
     assert set(schema["required"]) == set(props) - {"ensemble", "training", "direct", "invariant", "grid", "render"}
     assert list(props["tasks"]["properties"]) == list(TASKS)
     se = props["sample_efficiency"]["properties"]

@@ -279,6 +279,8 @@ def sample_efficiency_long(runs, what: str = "sample-efficiency") -> pd.DataFram
     for path in runs:
         run = h5.read_run(path)
         c = run.curve
+        if "n_evals" not in c:  # a repertoire written by hand may hold only its archive
+            raise h5.FormatError(f"{path}: daqd.run file without /curve (the per-evaluation metrics Fig. 3 reads)")
         frames.append(pd.DataFrame({
             "algorithm": run.algo, "seed": run.seed, "n_evals": np.asarray(c["n_evals"], np.int64),
             **{k: np.asarray(c[k]) for k in EFFICIENCY_METRICS}, "source": str(path),

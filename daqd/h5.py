@@ -383,7 +383,7 @@ def read_run(path, snapshot: int | None = None) -> RunData:
     snapshot = snapshot if snapshot is not None else spec_snapshot
     content = read_file(path, "daqd.run")
     data, attrs = content.data, content.attrs
-    missing = [g for g in ("archive", "metrics", "curve") if g not in data] + [a for a in ("task", "algo", "n_evals") if a not in attrs]
+    missing = [g for g in ("archive", "metrics") if g not in data] + [a for a in ("task", "algo", "n_evals") if a not in attrs]
     if missing:
         raise FormatError(f"{path}: daqd.run file without {', '.join(missing)} (truncated or not written by daqd?)")
     lacking = [k for k in ("genotypes", "descriptors", "fitness", "outcome", "disagreement") if k not in data["archive"]]
@@ -410,6 +410,6 @@ def read_run(path, snapshot: int | None = None) -> RunData:
         config=content.config,
         seed=content.seed,
         metrics=data.get("metrics", {}),
-        curve=data["curve"],
+        curve=data.get("curve", {}),
         snapshots=snapshots,
     )

@@ -488,7 +488,19 @@ def test_smoke_artefacts(smoke):
     for csv in ("sample_efficiency", "navigation", "sample_efficiency_ratio"):
         assert len(pd.read_csv(smoke / f"results/{csv}.csv")) > 0
     ratio = pd.read_csv(smoke / "results/sample_efficiency_ratio.csv")
-    assert set(ratio.algorithm) == {"mqd", "daqd"} and "median" in set(ratio.seed.astype(str))
+    assert set(ratio.algorithm) == {"mqd", "daqd", "daqd-inv"} and "median" in set(ratio.seed.astype(str))
+    # exact to one evaluation: the reference evaluations are QD's curve's first crossing
+    import numpy as np
+
+    from daqd import h5
+
+    qd_curve = h5.read_run(smoke / "results/discovery/omni/qd/seed0/run.h5").curve
+    for row in ratio[ratio.seed.astype(str) != "median"].itertuples():
+        if row.reached:
+            first = int(qd_curve["n_evals"][np.flatnonzero(qd_curve[row.metric] >= row.target)[0]])
+            assert row.reference_evals == first
+    checks = [pd.read_csv(smoke / f"results/model_check/{a}/seed0.csv") for a in ("daqd", "daqd-inv")]
+    assert all(len(c) == 2 for c in checks)  # the snapshot at 150 and the final model
     assert len(pd.read_csv(smoke / "results/navigation.csv")) == expected_jobs(merged_config(SMOKE))["navigate"]
     for png in ("sample_efficiency", "repertoire_omni", "navigation", "navigation_paths", "model_accuracy"):
         assert (smoke / f"results/figures/{png}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

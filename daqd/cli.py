@@ -111,24 +111,26 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _workers(text: str) -> int:
-    value = _positive_int(text)
-    cores = available_cores()
-    if value > cores:
-        # each worker is a simulator process of ~105 MB that wants a core of its own
-        raise argparse.ArgumentTypeError(
-            f"{value} workers but this process may use {cores} core(s); give at most {cores}")
-    return value
+def _at_most_cores(what: str, why: str):
+    """An argparse type: a positive integer no larger than the cores this process may use."""
+
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        cores = available_cores()
+        if value > cores:
+            raise argparse.ArgumentTypeError(
+                f"{value} {what} but this process may use {cores} core(s); give at most {cores}")
+        return value
+
+    parse.__name__ = what  # argparse names the type in its messages
+    parse.__doc__ = why
+    return parse
 
 
-def _thread_count(text: str) -> int:
-    value = _positive_int(text)
-    cores = available_cores()
-    if value > cores:
-        # more torch threads than cores only makes them wait for each other
-        raise argparse.ArgumentTypeError(
-            f"{value} threads but this process may use {cores} core(s); give at most {cores}")
-    return value
+# each worker is a simulator process of ~105 MB that wants a core of its own
+_workers = _at_most_cores("workers", "simulator processes")
+# more torch threads than cores only makes them wait for each other
+_thread_count = _at_most_cores("threads", "torch threads")
 
 
 def _int_list(text: str) -> list[int]:

@@ -1,0 +1,57 @@
+"""The learner issue's table (notes/learner.md, "Session 10"): one row per measured run.
+
+    python notes/session10_summary.py RUNS QD_RUNS
+
+RUNS holds SETTING/seedS/{run.h5, check.csv} and times.txt (lines "SETTING seedS discover
+rc=0 seconds=N"); QD_RUNS holds seedS/run.h5 of QD on the same seeds. Columns: final size
+and QD-score, the ratio against QD (same seed), true-positive rate, the model check of the
+first and the last model (median error in l, member 0 and members' mean, slope, the
+disagreement's Spearman correlation, shift and turn violations in l), wall time."""
+import re
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from daqd import h5
+from daqd.aggregate import EFFICIENCY_METRICS, sample_efficiency_ratio
+
+
+def curve_frame(path) -> pd.DataFrame:
+    """A run's per-evaluation curve as sample_efficiency_long gives it, without its
+    same-config check: QD runs written before sim.base_velocity_frame existed lack the
+    key, and the frame of a velocity does not change a QD run (its descriptors and
+    fitness read only positions and orientations)."""
+    run = h5.read_run(path)
+    return pd.DataFrame({"algorithm": run.algo, "seed": run.seed, "n_evals": run.curve["n_evals"],
+                         **{k: run.curve[k] for k in EFFICIENCY_METRICS}, "source": str(path)})
+
+
+RUNS, QD_RUNS = Path(sys.argv[1]), Path(sys.argv[2])
+times = {}
+for line in (RUNS / "times.txt").read_text().splitlines():
+    m = re.match(r"(\S+) seed(\d) discover rc=0 seconds=(\d+)", line)
+    if m:
+        times[(m[1], int(m[2]))] = int(m[3])
+rows = []
+for run_path in sorted(RUNS.glob("*/seed*/run.h5")):
+    name, seed = run_path.parent.parent.name, int(run_path.parent.name[4:])
+    check = run_path.parent / "check.csv"
+    if not check.exists():
+        continue
+    run = h5.read_run(run_path)
+    qd = QD_RUNS / f"seed{seed}/run.h5"
+    r = sample_efficiency_ratio(pd.concat([curve_frame(run_path), curve_frame(qd)], ignore_index=True))
+    r = r[r.seed == str(seed)].set_index("metric")
+    m = run.metrics
+    tp, fp = m["true_pos"].sum(), m["false_pos"].sum()
+    c = pd.read_csv(check).sort_values("n_evals")
+    rows.append({"setting": name, "seed": seed, "size": len(run.fitness), "qd_score": round(float(r.loc["qd_score", "target"]), 2),
+                 "ratio_qd": r.loc["qd_score", "ratio_text"], "ratio_size": r.loc["size", "ratio_text"],
+                 "tp_rate": round(tp / max(tp + fp, 1), 3),
+                 "err_first_l": round(c.error_median_l.iloc[0], 2), "err_last_l": round(c.error_median_l.iloc[-1], 2),
+                 "err_m0_last_l": round(c.error_member0_median_l.iloc[-1], 2), "err_mean_last_l": round(c.error_mean_median_l.iloc[-1], 2),
+                 "slope_last": round(c.slope.iloc[-1], 2), "spearman_last": round(c.disagreement_spearman.iloc[-1], 2),
+                 "shift_l": round(c.shift_violation_median_l.iloc[-1], 2), "turn_l": round(c.turn_violation_median_l.iloc[-1], 2),
+                 "wall_s": times.get((name, seed))})
+df = pd.DataFrame(rows); print("| " + " | ".join(df.columns) + " |"); print("|---" * len(df.columns) + "|"); [print("| " + " | ".join(str(v) for v in r) + " |") for r in df.itertuples(index=False)]

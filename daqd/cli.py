@@ -217,6 +217,13 @@ def check_distinct(inputs, outputs, folders=()) -> None:
                                   "move it out or give another folder")
 
 
+def _add_worker_options(p, workers_help: str):
+    """--workers (simulator processes) and --threads (torch threads), both bounded by the cores."""
+    p.add_argument("--workers", type=_workers, default=1, help=workers_help)
+    p.add_argument("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)")
+
+
 def _add_config_options(p):
     p.add_argument("--config", metavar="FILE", help="YAML or JSON file with the stage's hyperparameters")
     p.add_argument(
@@ -300,9 +307,7 @@ def _add_discover(sub):
                    help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
                         "the run file records that transfer (attribute budget_from), which Table I checks")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
-    p.add_argument("--workers", type=_workers, default=1, help="simulator processes, at most the cores available (default 1)")
-    p.add_argument("--threads", type=_thread_count, default=None,
-                   help="torch threads, at most the cores available (default: --workers)")
+    _add_worker_options(p, "simulator processes, at most the cores available (default 1)")
     p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
     p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                    help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
@@ -343,9 +348,7 @@ def _add_transfer(sub):
     p.add_argument("--model", required=True, help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)")
     p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
-    p.add_argument("--workers", type=_workers, default=1, help="simulator processes for the real evaluations")
-    p.add_argument("--threads", type=_thread_count, default=None,
-                   help="torch threads, at most the cores available (default: --workers)")
+    _add_worker_options(p, "simulator processes for the real evaluations")
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
@@ -379,9 +382,7 @@ def _add_model_check(sub):
     p.add_argument("--model", required=True, help="the run's dynamics-model file (daqd.dynamics_model)")
     p.add_argument("--run", required=True, help="the DA-QD run file the model was learnt in (daqd.run)")
     p.add_argument("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)")
-    p.add_argument("--workers", type=_workers, default=1, help="simulator processes")
-    p.add_argument("--threads", type=_thread_count, default=None,
-                   help="torch threads, at most the cores available (default: --workers)")
+    _add_worker_options(p, "simulator processes")
     p.add_argument("--out", required=True, help="CSV to write")
     p.set_defaults(func=cmd_model_check, files=lambda args: (
         [("--model", args.model), ("--run", args.run)], [("--out", args.out)]))

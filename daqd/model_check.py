@@ -16,7 +16,11 @@ model, one row:
 * ``shift_violation_median_l``, ``turn_violation_median_l``: the same genotypes imagined
   from a start moved by +0.3 m in x, and from one turned by 90 degrees: a model of the
   physics predicts the same displacement (turned, for the second); the median distance
-  from that, in l.
+  from that, in l;
+* ``real_wrap_fraction``, ``imagined_wrap_fraction``: the share of skills whose rotation
+  vector wraps (jumps at |angle| = pi) at least once in the real episode and in member 0's
+  imagined one. The authors' model sees the rotation vector as an input and predicts its
+  change, so a wrap is a discontinuity it has to learn.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from daqd.trajectory import POS, ROTVEC
 COLUMNS = ("algorithm", "seed", "n_evals", "offspring", "error_median_l", "error_member0_median_l",
            "error_mean_median_l", "slope", "disagreement_spearman", "shift_violation_median_l",
            "turn_violation_median_l", "real_displacement_median", "predicted_displacement_median",
-           "run", "model")
+           "real_wrap_fraction", "imagined_wrap_fraction", "run", "model")
 #: the equivariance checks: a start moved along x (m), and one turned about z (rad)
 SHIFT = 0.3
 TURN = np.pi / 2
@@ -54,6 +58,14 @@ def _moved_start(start: np.ndarray, shift: float = 0.0, turn: float = 0.0) -> np
     out[POS.start] += shift
     out[ROTVEC] = (Rotation.from_euler("z", turn) * Rotation.from_rotvec(out[ROTVEC])).as_rotvec()
     return out  # body-frame velocities and joints are the same in any pose
+
+
+def rotvec_wraps(states: np.ndarray) -> np.ndarray:
+    """Wraps of the rotation vector per episode, states (..., T+1, 48) -> (...,): steps
+    where it jumps by more than pi (a physical 10 ms step turns it by far less; at a wrap
+    it jumps by about 2 pi)."""
+    r = np.asarray(states)[..., ROTVEC]
+    return (np.linalg.norm(np.diff(r, axis=-2), axis=-1) > np.pi).sum(axis=-1)
 
 
 def _displacement(trajectory) -> np.ndarray:
@@ -97,6 +109,8 @@ def check_model(model, start_state, genotypes, real_states, task, l: float, aggr
         "turn_violation_median_l": float(np.median(np.linalg.norm(turned - expected_turn, axis=-1)) / scale / l),
         "real_displacement_median": float(np.median(np.linalg.norm(real_d, axis=-1))),
         "predicted_displacement_median": float(np.median(np.linalg.norm(pred_d, axis=-1))),
+        "real_wrap_fraction": float(np.mean(rotvec_wraps(real_states) > 0)),
+        "imagined_wrap_fraction": float(np.mean(rotvec_wraps(traj.states[0]) > 0)),
     }
 
 

@@ -9,7 +9,7 @@ from daqd.experiment import build_run, resolved_config, write_model, write_run
 from daqd.hexapod.controller import targets_batch
 from daqd.model_check import COLUMNS, ModelCheckConfig, check_model, model_check
 from daqd.tasks import get_task
-from daqd.trajectory import POS, Trajectory
+from daqd.trajectory import POS, ROTVEC, Trajectory
 
 from fakes import fake_states
 
@@ -108,3 +108,17 @@ def test_the_model_check_figure_reads_the_checks(tmp_path):
     bad.write_text("a,b\n1,2\n")
     assert main(["plot", "model-check", "--csvs", str(bad), "--out", str(tmp_path / "no.png")]) == 2
     assert not (tmp_path / "no.png").exists()
+
+
+def test_rotation_vector_wraps_are_counted_at_pi():
+    """A body turning steadily about z: its rotation vector's angle runs to pi and flips to
+    -pi once per turn; a body turning back and forth below pi never wraps."""
+    from scipy.spatial.transform import Rotation
+
+    from daqd.model_check import rotvec_wraps
+
+    yaw = np.linspace(0, 3.5 * np.pi, 301)  # passes pi and 3 pi: two wraps
+    states = np.zeros((2, 301, 48))
+    states[0, :, ROTVEC] = Rotation.from_euler("z", yaw[:, None]).as_rotvec()
+    states[1, :, ROTVEC] = Rotation.from_euler("z", 0.9 * np.pi * np.sin(yaw)[:, None]).as_rotvec()
+    np.testing.assert_array_equal(rotvec_wraps(states), [2, 0])

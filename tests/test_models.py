@@ -197,6 +197,75 @@ def test_training_is_deterministic_given_the_rng():
         np.testing.assert_array_equal(weights[0][k], weights[1][k])
 
 
+def _raw_logstd_physical(model, s, a):
+    """The log-std before the soft bounds, in physical units (what the preserving refit keeps)."""
+    h = model.normalise_inputs(model._inputs(s, a))
+    for i, (w, b) in enumerate(model.layers()):
+        h = torch.baddbmm(b, h, w)
+        if i < len(model.weights) - 1:
+            h = torch.relu(h)
+    return (h[..., model.out_dim:] + torch.log(model.target_std)).numpy()
+
+
+def test_preserving_refit_keeps_the_function_and_the_authors_refit_moves_it():
+    model = fitted_model(seed=1)
+    s, a, _ = linear_system(np.random.default_rng(5), 200)
+    with torch.no_grad():
+        before, raw_before = model.predict_delta(s, a).numpy(), _raw_logstd_physical(model, s, a)
+    # new data with other statistics than the fitted ones
+    s2, a2, s21 = linear_system(np.random.default_rng(6), 800)
+    inputs, targets = np.concatenate([s2 * 0.5 - 2, a2], 1), (s21 - s2) * 3 - 1
+    kept = copy.deepcopy(model)
+    kept.fit_normaliser(inputs, targets)
+    model.refit_normaliser_preserving(inputs, targets)
+    np.testing.assert_array_equal(model.input_std.numpy(), kept.input_std.numpy())
+    with torch.no_grad():
+        after, raw_after = model.predict_delta(s, a).numpy(), _raw_logstd_physical(model, s, a)
+        moved = kept.predict_delta(s, a).numpy()
+    scale = np.abs(before).mean()
+    assert np.abs(after - before).max() < 1e-4 * max(scale, 1)
+    assert np.abs(moved - before).mean() > 0.1 * scale  # keeping the weights changes what they compute
+    np.testing.assert_allclose(raw_after, raw_before, atol=1e-4)
+
+
+def test_preserving_refit_of_an_unfitted_model_only_fits():
+    model = ProbabilisticEnsemble(SMALL, seed=0)
+    plain = ProbabilisticEnsemble(SMALL, seed=0)
+    s, a, s1 = linear_system(np.random.default_rng(0), 300)
+    x, y = np.concatenate([s * 3 + 1, a], 1), s1 - s
+    model.refit_normaliser_preserving(x, y)
+    plain.fit_normaliser(x, y)
+    for k, v in plain.state()["weights"].items():
+        np.testing.assert_array_equal(model.state()["weights"][k], v)
+
+
+@pytest.mark.parametrize("refit", ["keep", "preserve", "fresh"])
+def test_refit_modes_of_a_training_call(refit):
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(5000)
+    buf.add(*linear_system(rng, 1000))
+    cfg = TrainingConfig(batch_size=64, max_steps=40, refit=refit)
+    model = ProbabilisticEnsemble(SMALL, seed=3)
+    opt = make_optimizer(model, cfg)
+    train(model, opt, buf, cfg, np.random.default_rng(7))
+    first, std_first = model.state()["weights"], model.input_std.numpy().copy()
+    buf.add(*(x * 2 for x in linear_system(np.random.default_rng(1), 1000)))  # the statistics move
+    probe = copy.deepcopy(model)
+    probe.reinitialise(torch.Generator().manual_seed(0))
+    info = train(model, opt, buf, TrainingConfig(batch_size=64, max_steps=1, refit=refit), np.random.default_rng(8))
+    assert info["steps"] == 1
+    second = model.state()["weights"]
+    # keep: one step of lr 1e-3 from the first call's weights; preserve: the same after the
+    # first layer's rows were rescaled by the ratio of the input stds; fresh: unrelated weights
+    rescaled = first["layer0"] * (model.input_std.numpy() / std_first)[:, None]
+    near = {k: np.abs(second["layer0"] - w).max() < 0.01 for k, w in
+            (("keep", first["layer0"]), ("preserve", rescaled))}
+    assert near == {"keep": refit == "keep", "preserve": refit == "preserve"}
+    if refit == "fresh":
+        assert np.abs(second["layer0"] - first["layer0"]).max() > 0.1
+    assert np.abs(probe.state()["weights"]["layer0"]).max() > 0  # reinitialise draws real weights
+
+
 # --- imagination ----------------------------------------------------------
 
 

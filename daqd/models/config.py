@@ -76,6 +76,11 @@ class TrainingConfig:
     train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
     train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
                                                 "were made since the last training")
+    refit: Literal["keep", "preserve", "fresh"] = param(
+        "keep", doc="each call refits the normaliser on the whole buffer and then: keeps the weights (the "
+                    "authors'; the function they compute shifts with the statistics), preserves the function "
+                    "(the first and last layers rescaled to the new statistics), or starts from fresh weights "
+                    "and optimiser state")
 
     def __post_init__(self):
         check_bounds(self, "training")

@@ -75,6 +75,38 @@ class ProbabilisticEnsemble(torch.nn.Module):
         self.target_mean.copy_(mean)
         self.target_std.copy_(std)
 
+    def refit_normaliser_preserving(self, inputs: np.ndarray, targets: np.ndarray) -> None:
+        """``fit_normaliser``, then the first and last layers rescaled so that the model
+        computes the same function in physical units as before the refit: the mean
+        exactly (up to float32), the log-std up to its soft bounds, which act after the
+        shift. A model never fitted (the initial statistics) is only refitted: its
+        function is the random initialisation's, nothing worth keeping."""
+        old = [getattr(self, n).clone() for n in ("input_mean", "input_std", "target_mean", "target_std")]
+        self.fit_normaliser(inputs, targets)
+        mu0, s0, nu0, t0 = old
+        if bool(torch.all(mu0 == 0)) and bool(torch.all(s0 == 1)) and bool(torch.all(t0 == 1)):
+            return
+        with torch.no_grad():
+            # old standardised input = new one * scale + shift: fold both into layer 0
+            scale, shift = self.input_std / s0, (self.input_mean - mu0) / s0
+            w, b = self.weights[0], self.biases[0]
+            b += torch.matmul(shift, w).unsqueeze(1)
+            w *= scale[None, :, None]
+            # new standardised mean = old * r + c, and log-std + log r: fold into the last layer
+            r = t0 / self.target_std
+            c = (nu0 - self.target_mean) / self.target_std
+            w, b, o = self.weights[-1], self.biases[-1], self.out_dim
+            w[..., :o] *= r
+            b[..., :o] = b[..., :o] * r + c
+            b[..., o:] += torch.log(r)
+
+    def reinitialise(self, generator: torch.Generator) -> None:
+        """Fresh weights (the initialisation's distribution) and zero biases."""
+        with torch.no_grad():
+            for w, b in self.layers():
+                w.copy_(_init_weight(*w.shape, generator))
+                b.zero_()
+
     def normalise_inputs(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.input_mean) / self.input_std
 

@@ -4,7 +4,9 @@ Every call refits the normaliser on the whole buffer, splits off a holdout set
 (random transitions as the authors, or whole episodes), and runs bootstrapped
 minibatch epochs until the holdout loss stops improving.
 The model and its optimiser persist between calls (warm start), as in the
-authors' code, which never re-initialises the model.
+authors' code, which never re-initialises the model (``refit: keep``). The refit
+moves the function the kept weights compute; ``preserve`` rescales the weights so
+that it does not, ``fresh`` starts over: the two diagnostics of the learner study.
 
 Weight decay is torch Adam's ``weight_decay`` (an L2 term added to the gradient
 before the moment estimates, not AdamW's decoupled decay) on every parameter of a
@@ -139,7 +141,13 @@ def train(
     inputs = model.representation.inputs(s, a)
     deltas = model.representation.targets(s, s1)
     del s, a, s1
-    model.fit_normaliser(inputs, deltas)
+    if config.refit == "fresh":
+        model.reinitialise(torch.Generator().manual_seed(int(rng.integers(2**63))))
+        optimizer.state.clear()  # Adam's moments belong to the old weights (it rebuilds them lazily)
+    if config.refit == "preserve":
+        model.refit_normaliser_preserving(inputs, deltas)
+    else:
+        model.fit_normaliser(inputs, deltas)
     with torch.no_grad():
         x = model.normalise_inputs(torch.from_numpy(inputs))
         y = model.normalise_targets(torch.from_numpy(deltas))

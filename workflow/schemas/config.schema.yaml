@@ -302,6 +302,16 @@ $defs:
         type: integer
         minimum: 0
         default: 500
+      refit:
+        description: 'each call refits the normaliser on the whole buffer and then: keeps the weights
+          (the authors''; the function they compute shifts with the statistics), preserves the function
+          (the first and last layers rescaled to the new statistics), or starts from fresh weights and
+          optimiser state'
+        enum:
+        - keep
+        - preserve
+        - fresh
+        default: keep
   direct:
     description: DirectConfig of daqd.models.config (read by mqd). M-QD's direct surrogate (genotype ->
       descriptor, fitness) and its training.

@@ -1,9 +1,11 @@
-"""The learner issue's table (notes/learner.md, "Session 10"): one row per measured run.
+"""The learner issue's tables with the model check (notes/learner.md, sessions 10 and 11):
+one row per measured run, then the median over seeds of each setting.
 
-    python notes/session10_summary.py RUNS QD_RUNS
+    python notes/model_check_table.py QD_RUNS RUNS [RUNS ...]
 
-RUNS holds SETTING/seedS/{run.h5, check.csv} and times.txt (lines "SETTING seedS discover
-rc=0 seconds=N"); QD_RUNS holds seedS/run.h5 of QD on the same seeds. Columns: final size
+Each RUNS holds SETTING/seedS/{run.h5, check.csv} and times.txt (lines "SETTING seedS
+discover rc=0 seconds=N"); QD_RUNS holds seedS/run.h5 of QD on the same seeds (a setting
+and seed found in two RUNS: the first one's). Columns: final size
 and QD-score, the ratio against QD (same seed), true-positive rate, the model check of the
 first and the last model (median error in l, member 0 and members' mean, slope, the
 disagreement's Spearman correlation, shift and turn violations in l), wall time."""
@@ -27,18 +29,25 @@ def curve_frame(path) -> pd.DataFrame:
                          **{k: run.curve[k] for k in EFFICIENCY_METRICS}, "source": str(path)})
 
 
-RUNS, QD_RUNS = Path(sys.argv[1]), Path(sys.argv[2])
-times = {}
-for line in (RUNS / "times.txt").read_text().splitlines():
-    m = re.match(r"(\S+) seed(\d) discover rc=0 seconds=(\d+)", line)
-    if m:
-        times[(m[1], int(m[2]))] = int(m[3])
+def table(df: pd.DataFrame) -> str:
+    return "\n".join(["| " + " | ".join(df.columns) + " |", "|---" * len(df.columns) + "|",
+                      *("| " + " | ".join(str(v) for v in r) + " |" for r in df.itertuples(index=False))])
+
+
+QD_RUNS, ALL_RUNS = Path(sys.argv[1]), [Path(a) for a in sys.argv[2:]]
+times, found = {}, {}
+for RUNS in ALL_RUNS:
+    if (RUNS / "times.txt").exists():
+        for line in (RUNS / "times.txt").read_text().splitlines():
+            m = re.match(r"(\S+) seed(\d) discover rc=0 seconds=(\d+)", line)
+            if m:
+                times.setdefault((RUNS, m[1], int(m[2])), int(m[3]))
+    for run_path in sorted(RUNS.glob("*/seed*/run.h5")):
+        if (run_path.parent / "check.csv").exists():
+            found.setdefault((run_path.parent.parent.name, int(run_path.parent.name[4:])), (RUNS, run_path))
 rows = []
-for run_path in sorted(RUNS.glob("*/seed*/run.h5")):
-    name, seed = run_path.parent.parent.name, int(run_path.parent.name[4:])
+for (name, seed), (RUNS, run_path) in sorted(found.items()):
     check = run_path.parent / "check.csv"
-    if not check.exists():
-        continue
     run = h5.read_run(run_path)
     qd = QD_RUNS / f"seed{seed}/run.h5"
     r = sample_efficiency_ratio(pd.concat([curve_frame(run_path), curve_frame(qd)], ignore_index=True))
@@ -53,5 +62,14 @@ for run_path in sorted(RUNS.glob("*/seed*/run.h5")):
                  "err_m0_last_l": round(c.error_member0_median_l.iloc[-1], 2), "err_mean_last_l": round(c.error_mean_median_l.iloc[-1], 2),
                  "slope_last": round(c.slope.iloc[-1], 2), "spearman_last": round(c.disagreement_spearman.iloc[-1], 2),
                  "shift_l": round(c.shift_violation_median_l.iloc[-1], 2), "turn_l": round(c.turn_violation_median_l.iloc[-1], 2),
-                 "wall_s": times.get((name, seed))})
-df = pd.DataFrame(rows); print("| " + " | ".join(df.columns) + " |"); print("|---" * len(df.columns) + "|"); [print("| " + " | ".join(str(v) for v in r) + " |") for r in df.itertuples(index=False)]
+                 "wraps_real": c.real_wrap_fraction.iloc[-1] if "real_wrap_fraction" in c else None,
+                 "wraps_imagined": round(c.imagined_wrap_fraction.iloc[-1], 3) if "imagined_wrap_fraction" in c else None,
+                 "wall_s": times.get((RUNS, name, seed))})
+df = pd.DataFrame(rows)
+print(table(df))
+print()
+numeric = df.drop(columns=["seed", "wall_s"]).assign(ratio_qd=pd.to_numeric(df.ratio_qd, errors="coerce"),
+                                                    ratio_size=pd.to_numeric(df.ratio_size, errors="coerce"))
+medians = numeric.groupby("setting", sort=False).median(numeric_only=True).round(2)
+medians.insert(0, "seeds", df.groupby("setting", sort=False).seed.apply(lambda s: ",".join(map(str, s))))
+print(table(medians.reset_index()))

@@ -617,14 +617,24 @@ def _add_render(sub):
 def cmd_reference(args):
     from daqd.reference import quoted_tables, write_reference
 
+    docs = _reference_docs(args)
     written = write_reference(
         args.results, args.folder, configs=args.config, benchmarks=args.benchmarks,
-        command=args.command_line, wall_time_s=args.wall_time, rev=args.commit, readme=args.readme,
+        command=args.command_line, wall_time_s=args.wall_time, rev=args.commit, documents=docs,
     )
     print(f"{args.folder}: {len(written)} files")
-    if args.readme:
-        filled = quoted_tables(Path(args.readme).read_text(encoding="utf-8"))
-        print(f"{args.readme}: filled {', '.join(filled) or 'no marked table'}")
+    for document in docs:
+        filled = quoted_tables(Path(document).read_text(encoding="utf-8"))
+        print(f"{document}: filled {', '.join(filled) or 'no marked block'}")
+
+
+def _reference_docs(args) -> list:
+    """--docs FILE...; a bare --docs: the repository's documents that quote the reference."""
+    from daqd.reference import documents
+
+    if args.docs is None:
+        return []
+    return list(args.docs) if args.docs else documents(".")
 
 
 def _add_reference(sub):
@@ -647,11 +657,14 @@ def _add_reference(sub):
     p.add_argument("--commit", default="HEAD", metavar="REV",
                    help="the commit the run was made at, if later commits came since (default HEAD); "
                         "pipeline files changed between it and HEAD are named")
-    p.add_argument("--readme", metavar="FILE",
-                   help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
-                        "and '<!-- end reference table -->' (checked before anything is written)")
+    # --readme: the option's name while README.md held every copy
+    p.add_argument("--docs", "--readme", nargs="*", metavar="FILE",
+                   help="also copy the new tables into the blocks between '<!-- reference table: NAME.md -->' "
+                        "and '<!-- end reference table -->' (and the text under them into "
+                        "'<!-- reference note: NAME.md -->' blocks) of each FILE; without FILE, of README.md "
+                        "and docs/*.md (docs/results.md: the results page). Checked before anything is written")
     p.set_defaults(func=cmd_reference, files=lambda args: (
-        [*_each("--config", args.config), ("--readme", args.readme), ("--benchmarks", args.benchmarks)],
+        [*_each("--config", args.config), *_each("--docs", _reference_docs(args)), ("--benchmarks", args.benchmarks)],
         [], [("--out", args.folder)]))
 
 

@@ -93,10 +93,10 @@ def job_times(benchmarks: Path) -> pd.DataFrame:
 
 
 def write_reference(results, out, configs=(), benchmarks=None, repo=".", command: str | None = None,
-                    wall_time_s: float | None = None, rev: str = "HEAD", readme=None) -> list[Path]:
+                    wall_time_s: float | None = None, rev: str = "HEAD", documents=()) -> list[Path]:
     """Copy ``results``' tables and figures into ``out`` (emptied first: a reference is
-    one run's, never a mixture), with ``configs`` and the provenance; then, with
-    ``readme``, refill its marked table blocks (``quote_tables``). Returns the files
+    one run's, never a mixture), with ``configs`` and the provenance; then refill the
+    marked blocks of every file of ``documents`` (``quote_tables``). Returns the files
     written, relative to ``out``."""
     results, out, repo = Path(results), Path(out), Path(repo)
     if out.resolve() in (results.resolve(), *results.resolve().parents):
@@ -110,9 +110,9 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
             raise ValueError(f"config file {c} does not exist")
     if out.exists() and any(out.iterdir()) and not (out / PROVENANCE).is_file():
         raise ValueError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
-    if readme is not None:
-        held = {f.as_posix() for f in files}
-        read_quoting(readme, held.__contains__, results)
+    held = {f.as_posix() for f in files} | {PROVENANCE}
+    for document in documents:
+        read_quoting(document, held.__contains__, results)
     times = job_times(benchmarks) if benchmarks is not None and Path(benchmarks).is_dir() else None
     code = commit(repo, rev)
     # everything is read and checked before the old reference is removed
@@ -132,8 +132,8 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
     facts = {**code, "machine": machine(), "command": command, "wall_time_s": wall_time_s,
              "written": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
     atomic.write_text(out / PROVENANCE, provenance_text(facts, written, times, configs))
-    if readme is not None:
-        quote_tables(readme, out)
+    for document in documents:
+        quote_tables(document, out)
     return sorted([*written, Path(PROVENANCE)])
 
 
@@ -144,7 +144,7 @@ def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> 
         "",
         "Written by `daqd reference`; the files beside this one are copies of a pipeline run's",
         "tables and figures. Rerunning the command below at the commit below reproduces them",
-        "(byte for byte on the same kind of machine: README, \"Speed\").",
+        "(byte for byte on the same kind of machine: docs/results.md, \"Speed\").",
         "",
         f"- commit of the run: `{facts['commit']}`" + (f" ({facts['subject']})" if facts["subject"] else ""),
         "- pipeline files changed since, up to the commit holding this reference: "
@@ -169,21 +169,27 @@ def provenance_text(facts: dict, files, times: pd.DataFrame | None, configs) -> 
     return "\n".join(lines) + "\n"
 
 
-# --- the README's copies of the reference tables ------------------------------------
+# --- the documents' copies of the reference ----------------------------------------
 
-#: a README block that holds a copy of a reference table: the table lines of NAME.md
-BLOCK = re.compile(r"(?P<open>^<!-- reference table: (?P<name>[\w./-]+\.md) -->\n)(?P<body>.*?)"
-                   r"(?P<close>^<!-- end reference table -->$)", re.S | re.M)
-OPENER = re.compile(r"^<!-- reference table:", re.M)
+#: where copies of the reference may live, relative to the repository: the front door
+#: shows the headline table, docs/results.md the rest
+DOCUMENTS = ("README.md", "docs/*.md")
+
+#: a block that holds a copy of part of a reference file NAME.md: ``table`` its table
+#: lines, ``note`` the text under its table (the facts the generator states in words)
+BLOCK = re.compile(r"(?P<open>^<!-- reference (?P<kind>table|note): (?P<name>[\w./-]+\.md) -->\n)(?P<body>.*?)"
+                   r"(?P<close>^<!-- end reference (?P=kind) -->$)", re.S | re.M)
+OPENER = re.compile(r"^<!-- reference (?P<kind>table|note):", re.M)
 
 
 def quoted_tables(text: str) -> list[str]:
-    """The reference tables a README quotes (the names in its marked blocks); a marker
-    without its end is an error."""
-    names = [m.group("name") for m in BLOCK.finditer(text)]
-    if len(names) != len(OPENER.findall(text)):
-        raise ValueError("a '<!-- reference table: NAME.md -->' marker has no '<!-- end reference table -->' after it")
-    return names
+    """The reference files a document quotes (the names in its marked blocks, table and
+    note alike, in order); a marker without its end is an error."""
+    blocks = list(BLOCK.finditer(text))
+    for kind in ("table", "note"):
+        if sum(m.group("kind") == kind for m in blocks) != sum(m.group("kind") == kind for m in OPENER.finditer(text)):
+            raise ValueError(f"a '<!-- reference {kind}: NAME.md -->' marker has no '<!-- end reference {kind} -->' after it")
+    return [m.group("name") for m in blocks]
 
 
 def table_lines(markdown: str) -> str:
@@ -191,26 +197,50 @@ def table_lines(markdown: str) -> str:
     return "".join(line + "\n" for line in markdown.splitlines() if line.startswith("|"))
 
 
-def read_quoting(readme, holds, where) -> tuple[str, list[str]]:
-    """``readme``'s text and the tables it quotes, once each passes ``holds(name)``
-    (else an error naming the tables and ``where`` they were looked for)."""
-    text = Path(readme).read_text(encoding="utf-8")
+def note_lines(markdown: str) -> str:
+    """The text under a generated file's last table (its lines, blank ones at either end
+    dropped): the numbers a generator states in words rather than in a table."""
+    lines = markdown.splitlines()
+    last = max((i for i, line in enumerate(lines) if line.startswith("|")), default=-1)
+    below = lines[last + 1:]
+    while below and not below[0].strip():
+        below.pop(0)
+    while below and not below[-1].strip():
+        below.pop()
+    return "".join(line + "\n" for line in below)
+
+
+QUOTE = {"table": table_lines, "note": note_lines}
+
+
+def documents(repo=".") -> list[Path]:
+    """The repository's documents (``DOCUMENTS``) that hold a marked block, sorted: what
+    ``daqd reference --docs`` refills when no file is named."""
+    repo = Path(repo)
+    found = {p for pattern in DOCUMENTS for p in repo.glob(pattern) if p.is_file()}
+    return sorted(p for p in found if OPENER.search(p.read_text(encoding="utf-8")))
+
+
+def read_quoting(document, holds, where) -> tuple[str, list[str]]:
+    """``document``'s text and the files it quotes, once each passes ``holds(name)``
+    (else an error naming the files and ``where`` they were looked for)."""
+    text = Path(document).read_text(encoding="utf-8")
     names = quoted_tables(text)
-    missing = [n for n in names if not holds(n)]
+    missing = [n for n in dict.fromkeys(names) if not holds(n)]
     if missing:
-        raise ValueError(f"{readme} quotes {', '.join(missing)}, which {where} does not hold")
+        raise ValueError(f"{document} quotes {', '.join(missing)}, which {where} does not hold")
     return text, names
 
 
-def quote_tables(readme, reference) -> list[str]:
-    """Replace every marked block of ``readme`` with the table of the reference file it
-    names; the README is rewritten only if every named file exists, and atomically.
+def quote_tables(document, reference) -> list[str]:
+    """Replace every marked block of ``document`` with its part of the reference file it
+    names; the document is rewritten only if every named file exists, and atomically.
     Returns the names filled."""
-    readme, reference = Path(readme), Path(reference)
-    text, names = read_quoting(readme, lambda name: (reference / name).is_file(), reference)
-    filled = BLOCK.sub(lambda m: m.group("open") + table_lines((reference / m.group("name")).read_text(encoding="utf-8"))
+    document, reference = Path(document), Path(reference)
+    text, names = read_quoting(document, lambda name: (reference / name).is_file(), reference)
+    filled = BLOCK.sub(lambda m: m.group("open") + QUOTE[m.group("kind")]((reference / m.group("name")).read_text(encoding="utf-8"))
                        + m.group("close"), text)
-    atomic.write_text(readme, filled)
+    atomic.write_text(document, filled)
     return names
 
 

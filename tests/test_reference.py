@@ -149,20 +149,44 @@ def test_a_committed_reference_is_not_taken_for_outputs(tmp_path):
     assert dry_run(wf) == expected_jobs(merged_config())
 
 
-def test_readme_quotes_the_committed_reference_tables():
-    """The README's results are the reference's Markdown tables, copied line for line:
-    a regenerated reference that the README does not show fails here."""
-    root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text(encoding="utf-8").splitlines()
-    tables = sorted(p for p in (root / "results/reference").glob("*.md") if p.name != "PROVENANCE.md")
-    assert tables, "results/reference/ holds no Markdown table"
-    missing = [f"{p.name}: {line}" for p in tables for line in p.read_text(encoding="utf-8").splitlines()
-               if line.startswith("|") and line not in readme]
-    assert not missing, "README.md does not show these reference rows:\n" + "\n".join(missing)
-    from daqd.reference import quoted_tables
+def test_documents_quote_the_committed_reference():
+    """Every marked block of README.md and docs/*.md holds exactly its part of the committed
+    reference (a regenerated reference that was not copied into them fails here), every
+    reference table is shown somewhere, and the README shows the headline, Table I."""
+    from daqd.reference import BLOCK, QUOTE, documents
 
-    quoted = quoted_tables("\n".join(readme) + "\n")
-    assert quoted and set(quoted) <= {p.name for p in tables}
+    ref = REPO / "results" / "reference"
+    tables = sorted(p.name for p in ref.glob("*.md") if p.name != PROVENANCE)
+    assert tables, "results/reference/ holds no Markdown table"
+    docs = documents(REPO)
+    assert REPO / "README.md" in docs and REPO / "docs" / "results.md" in docs
+    stale, shown = [], {}
+    for doc in docs:
+        for m in BLOCK.finditer(doc.read_text(encoding="utf-8")):
+            source = ref / m.group("name")
+            if not source.is_file():
+                stale.append(f"{doc.relative_to(REPO)}: quotes {m.group('name')}, which results/reference/ does not hold")
+            elif m.group("body") != QUOTE[m.group("kind")](source.read_text(encoding="utf-8")):
+                stale.append(f"{doc.relative_to(REPO)}: its {m.group('kind')} of {m.group('name')} differs from the reference")
+            shown.setdefault(doc.name, set()).add((m.group("kind"), m.group("name")))
+    assert not stale, "refresh with `daqd reference ... --docs`:\n" + "\n".join(stale)
+    quoted = set().union(*shown.values())
+    assert not [t for t in tables if ("table", t) not in quoted], "reference tables no document shows"
+    assert ("table", "table1.md") in shown["README.md"]
+
+
+def test_reference_rows_appear_only_inside_blocks():
+    """A reference row typed (or pasted) outside a marked block would go stale unnoticed."""
+    from daqd.reference import BLOCK, documents
+
+    ref = REPO / "results" / "reference"
+    rows = {line for p in ref.glob("*.md") for line in p.read_text(encoding="utf-8").splitlines()
+            if line.startswith("|") and not set(line) <= set("|- ")}
+    loose = []
+    for doc in documents(REPO):
+        outside = BLOCK.sub("", doc.read_text(encoding="utf-8"))
+        loose += [f"{doc.relative_to(REPO)}: {line}" for line in outside.splitlines() if line in rows]
+    assert not loose, "reference rows outside the generated blocks:\n" + "\n".join(loose)
 
 
 README = """# A project
@@ -177,7 +201,7 @@ More prose.
 """
 
 
-def test_readme_blocks_are_filled_from_the_reference(tmp_path):
+def test_blocks_are_filled_from_the_reference(tmp_path):
     from daqd.reference import quote_tables
 
     ref = tmp_path / "reference"
@@ -199,13 +223,38 @@ def test_readme_blocks_are_filled_from_the_reference(tmp_path):
         quote_tables(readme, ref)
 
 
-def test_reference_command_fills_the_readme_or_writes_nothing(tmp_path, capsys):
+NOTE = """Numbers in words:
+
+<!-- reference note: table1.md -->
+stale words
+<!-- end reference note -->
+"""
+
+
+def test_note_blocks_hold_the_text_under_the_table(tmp_path):
+    from daqd.reference import quote_tables
+
+    ref = tmp_path / "reference"
+    ref.mkdir()
+    (ref / "table1.md").write_text("| a | b |\n|---|---|\n| 1 | 2 |\n\n12 of 12 trials; sizes 3-5.\n\n")
+    doc = tmp_path / "results.md"
+    doc.write_text(README + NOTE)
+    assert quote_tables(doc, ref) == ["table1.md", "table1.md"]
+    text = doc.read_text()
+    assert "<!-- reference note: table1.md -->\n12 of 12 trials; sizes 3-5.\n<!-- end reference note -->" in text
+    assert "<!-- reference table: table1.md -->\n| a | b |\n|---|---|\n| 1 | 2 |\n<!-- end reference table -->" in text
+    doc.write_text(NOTE.replace("<!-- end reference note -->\n", ""))
+    with pytest.raises(ValueError, match="has no '<!-- end reference note -->'"):
+        quote_tables(doc, ref)
+
+
+def test_reference_command_fills_the_documents_or_writes_nothing(tmp_path, capsys, monkeypatch):
     results, bench, config = fake_results(tmp_path)
     out = tmp_path / "ref"
     readme = tmp_path / "README.md"
     readme.write_text(README.replace("table1.md", "navigation.md"))
     args = ["reference", "--results", str(results), "--out", str(out), "--benchmarks", str(bench),
-            "--readme", str(readme)]
+            "--docs", str(readme)]
     assert main(args) == 2
     assert "quotes navigation.md" in capsys.readouterr().err and not out.exists()
     readme.write_text(README)
@@ -213,3 +262,17 @@ def test_reference_command_fills_the_readme_or_writes_nothing(tmp_path, capsys):
     assert "filled table1.md" in capsys.readouterr().out
     assert "<!-- reference table: table1.md -->\n| algorithm | size |\n<!-- end" in readme.read_text()
     assert (out / PROVENANCE).is_file()
+
+    # a bare --docs (or the old --readme) fills README.md and docs/*.md of the working directory
+    (tmp_path / "docs").mkdir()
+    page = tmp_path / "docs" / "results.md"
+    page.write_text(README.replace("table1.md", PROVENANCE))
+    (tmp_path / "docs" / "other.md").write_text("no blocks\n")
+    readme.write_text(README)
+    monkeypatch.chdir(tmp_path)
+    assert main(args[:-2] + ["--readme"]) == 0
+    printed = capsys.readouterr().out
+    assert "README.md: filled table1.md" in printed and "results.md: filled PROVENANCE.md" in printed
+    assert "other.md" not in printed
+    assert "| `transfer` | 1 | 0 min 08 s | 0 min 08 s |" in page.read_text()  # the job times
+    assert "| algorithm | size |" in readme.read_text()

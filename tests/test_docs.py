@@ -234,7 +234,7 @@ def test_repository_paths_named_in_the_documents_exist():
     and only `results/reference/` is committed: any other `results/` path is checked against
     the paths the workflow's rules write (their wildcards matching any one path part), so a
     renamed output breaks the test and an unbuilt one does not. Relative Markdown links in
-    the README and notes are checked too (docs/ links: test_docs_links_resolve)."""
+    the README and notes are checked too, anchors included (docs/ links: test_docs_links_resolve)."""
     tops, patterns = top_level(), output_patterns()
     bad, n = [], 0
     for doc in documents():
@@ -247,9 +247,15 @@ def test_repository_paths_named_in_the_documents_exist():
         if doc.parent != DOCS:
             for lineno, line in enumerate(text.splitlines(), 1):
                 for m in LINK.finditer(line):
-                    target = m.group("target").partition("#")[0]
-                    if target and not re.match(r"[a-z]+:", target) and not (doc.parent / target).exists():
+                    target = m.group("target")
+                    if re.match(r"[a-z]+:", target):
+                        continue
+                    name, _, anchor = target.partition("#")
+                    linked = doc.parent / name if name else doc
+                    if not linked.exists():
                         bad.append(f"{where}:{lineno}: link {target} does not exist")
+                    elif anchor and anchor not in {slug(h) for h in headings(linked)}:
+                        bad.append(f"{where}:{lineno}: link {target}: no heading with that anchor")
     assert not bad, "documents name paths the repository does not have:\n" + "\n".join(bad)
     assert n > 100, f"found only {n} paths: is the pattern right?"
 

@@ -624,7 +624,7 @@ def cmd_reference(args):
     )
     print(f"{args.folder}: {len(written)} files")
     for document in docs:
-        filled = quoted_tables(Path(document).read_text(encoding="utf-8"))
+        filled = dict.fromkeys(quoted_tables(Path(document).read_text(encoding="utf-8")))
         print(f"{document}: filled {', '.join(filled) or 'no marked block'}")
 
 

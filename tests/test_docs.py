@@ -300,8 +300,7 @@ def test_the_package_map_names_every_module():
                     listed.add(folder + name)
     missing_files = sorted(p for p in listed if not (ROOT / "daqd" / p).exists())
     assert not missing_files, f"the package map lists modules that do not exist: {missing_files}"
-    modules = {p.relative_to(ROOT / "daqd").as_posix() for p in (ROOT / "daqd").rglob("*.py")
-               if p.name != "__init__.py" and "benchmarks" not in p.parts}
+    modules = {p.relative_to(ROOT / "daqd").as_posix() for p in (ROOT / "daqd").rglob("*.py") if p.name != "__init__.py"}
     covered = {m for m in modules if m in listed or any(m.startswith(d) for d in listed if d.endswith("/"))}
     assert modules == covered, f"modules the package map does not list: {sorted(modules - covered)}"
 

@@ -19,6 +19,8 @@ FORBIDDEN = {
     "../" + "shared": re.compile(re.escape("../" + "shared")),
     "/work/" + "shared": re.compile(re.escape("/work/" + "shared")),
     "DESIGN" + ".md": re.compile(re.escape("DESIGN" + ".md")),
+    # a session's instructions, which the repository does not hold
+    "the " + "brief": re.compile(r"\bthe " + "brief" + r"\b", re.I),
     # a bare reference/ path (not the tail of a longer path such as a/reference/)
     "reference/": re.compile(r"(?<![\w./-])reference/"),
 }

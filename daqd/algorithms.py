@@ -9,7 +9,10 @@ targets, the workflow schema's enums, the plot labels and colours and
 its parts (see README, "Extending").
 
 Importing this module does not import torch: surrogates are built by
-functions that import their models when called.
+functions that import their models when called. Those imports also say which
+code an algorithm runs: ``daqd.stages`` reads them from the functions each
+entry names (keep an entry's parts as functions of this module, and an entry
+as an ``Algorithm(...)`` call with its name first).
 """
 
 from __future__ import annotations
@@ -58,8 +61,6 @@ class Algorithm:
     make_surrogate: Callable | None = None
     #: writes a dynamics-model file (``--model-out``), which Table I reuses
     writes_model: bool = False
-    #: package parts it runs beyond the loop (inputs of its Snakemake job)
-    sources: tuple[str, ...] = ()
     #: typed sections -> the sections as this algorithm runs them (its own section applied
     #: to the shared ones), so that the run file records the values used
     resolve: Callable | None = None
@@ -130,16 +131,15 @@ ALGORITHMS: dict[str, Algorithm] = {
         Algorithm("qd", "QD", "tab:blue", "vanilla QD: unstructured archive, uniform selection, Iso+LineDD",
                   ("archive",), unstructured_archive, iso_line_emitter),
         Algorithm("mqd", "M-QD", "tab:orange", "QD whose offspring are filtered in imagination by a direct surrogate",
-                  ("archive", "direct"), unstructured_archive, imagination_emitter, direct_surrogate,
-                  sources=("models",)),
+                  ("archive", "direct"), unstructured_archive, imagination_emitter, direct_surrogate),
         Algorithm("daqd", "DA-QD", "tab:red", "DA-QD: imagination through a probabilistic dynamics ensemble",
                   ("archive", "ensemble", "training"), unstructured_archive, imagination_emitter,
-                  dynamics_surrogate, writes_model=True, sources=("models",)),
+                  dynamics_surrogate, writes_model=True),
         Algorithm("daqd-inv", "DA-QD (invariant model)", "tab:green",
                   "DA-QD with our model (not the paper's): heading-frame state, early stopping on whole "
                   "episodes, uncertainty as the spread of positions (the `invariant` section)",
                   ("archive", "ensemble", "training", "invariant"), unstructured_archive, imagination_emitter,
-                  dynamics_surrogate, writes_model=True, sources=("models",), resolve=invariant_sections),
+                  dynamics_surrogate, writes_model=True, resolve=invariant_sections),
         Algorithm("map-elites", "MAP-Elites", "tab:purple",
                   "MAP-Elites: grid archive over the descriptor bounds, uniform selection, Iso+LineDD",
                   ("grid",), grid_archive, iso_line_emitter),

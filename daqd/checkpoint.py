@@ -19,7 +19,8 @@ A checkpoint of run file ``OUT`` is two files beside it, both format ``daqd.chec
     checkpoint, atomically (``h5.write_file``: a temporary, then ``os.replace``),
     without gzip: at paper scale ~20 MB, mostly the ensemble and its Adam moments.
     Its root attributes key the checkpoint (resolved config, daqd version, hash of
-    the package's sources) and repeat the store's counters for readers.
+    the sources the run executes: :func:`source_hash`) and repeat the store's
+    counters for readers.
 ``OUT.stem + ".ckpt.episodes.h5"`` (the *store*, an ``h5.RowFile``)
     every real episode once, in evaluation order: ``/episodes/genotypes`` (N, 36)
     float64, ``/episodes/states`` (N, T+1, 48) float32 (as the ring holds them),
@@ -67,14 +68,12 @@ from pathlib import Path
 
 import numpy as np
 
-from daqd import __version__, h5
+from daqd import __version__, h5, stages
 
 log = logging.getLogger(__name__)
 
 FORMAT = "daqd.checkpoint"
 STORE_SUFFIX = ".ckpt.episodes.h5"
-#: package data hashed with the sources (as [tool.setuptools.package-data] in pyproject.toml)
-PACKAGE_DATA = ("navigation/maps/*.txt",)
 #: episodes read or derived at a time when loading
 _READ_ROWS = 256
 
@@ -83,19 +82,12 @@ _READ_ROWS = 256
 
 
 @functools.lru_cache(maxsize=None)
-def source_hash() -> str:
-    """SHA-256 over the package's sources (``daqd/**/*.py``) and package data,
-    sorted by path: each file's relative path and contents."""
-    root = Path(__file__).resolve().parent
-    files = set(root.rglob("*.py")) | {p for pattern in PACKAGE_DATA for p in root.glob(pattern)}
-    digest = hashlib.sha256()
-    for rel, path in sorted((p.relative_to(root).as_posix(), p) for p in files
-                            if p.is_file() and "__pycache__" not in p.parts):
-        data = path.read_bytes()
-        for part in (rel.encode(), data):
-            digest.update(len(part).to_bytes(8, "little"))
-            digest.update(part)
-    return digest.hexdigest()
+def source_hash(algo: str | None = None) -> str:
+    """SHA-256 of the files a discovery run of algorithm ``algo`` executes (the
+    discovery stage and the algorithm's registry parts: ``daqd.stages``; None: the
+    loop alone). Not of the whole package: an edit to what the run never executes
+    (plots, the CLI) must not throw away a day-long checkpoint."""
+    return stages.source_hash("discover", algo)
 
 
 def _differences(a, b, prefix: str = "") -> list[str]:
@@ -421,16 +413,17 @@ class CheckpointError(ValueError):
 
 class Checkpoint:
     """The checkpoint at ``path`` of a run of resolved configuration ``config``
-    (key: ``key``, default its canonical JSON), written by this code."""
+    (key: ``key``, default its canonical JSON), written by this code: the sources a
+    run of algorithm ``algo`` executes (:func:`source_hash`)."""
 
-    def __init__(self, path, config: dict, key: str | None = None):
+    def __init__(self, path, config: dict, key: str | None = None, algo: str | None = None):
         from daqd.config import canonical_json
 
         self.path = Path(path)
         self.store_path = store_path(self.path)
         self.config = config
         self.key = canonical_json(config) if key is None else key
-        self.code = {"daqd_version": __version__, "source_hash": source_hash()}
+        self.code = {"daqd_version": __version__, "source_hash": source_hash(algo)}
         #: seconds and bytes of the last save (logs, benchmark)
         self.last_save: dict = {}
         self._forget()

@@ -134,7 +134,7 @@ def discover(
     typed = stage.typed(task, algo)
     config = resolved_config(task, algo, budget, seed, snapshots, typed)
     key = canonical_json(config)
-    ckpt = Checkpoint(checkpoint_path(out), config, key)
+    ckpt = Checkpoint(checkpoint_path(out), config, key, algo=algo)
     # temporaries of a run killed while writing a file (not of a run still going)
     remove_stale_temporaries([out, ckpt.path, ckpt.store_path, model_out])
 

@@ -5,7 +5,7 @@ import logging
 import os
 import subprocess
 import sys
-import tomllib
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import daqd.checkpoint as checkpoint
-from daqd import h5
+from daqd import h5, stages
 from daqd.checkpoint import Checkpoint, remove_stale_temporaries
 from daqd.experiment import DiscoverStage, checkpoint_path, discover
 from daqd.hexapod.controller import targets_batch
@@ -284,7 +284,7 @@ def _saved(tmp_path, config=None):
 def test_other_code_starts_afresh_and_says_so(tmp_path, monkeypatch, caplog):
     path = _saved(tmp_path)
     written = checkpoint.source_hash()
-    monkeypatch.setattr(checkpoint, "source_hash", lambda: "f" * 64)
+    monkeypatch.setattr(checkpoint, "source_hash", lambda algo=None: "f" * 64)
     with caplog.at_level(logging.WARNING):
         assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
     message = caplog.text
@@ -300,11 +300,42 @@ def test_other_arguments_start_afresh_naming_what_differs(tmp_path, caplog):
     assert "other code" not in caplog.text
 
 
-def test_source_hash_covers_the_package_data_declared():
-    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
-    assert tuple(pyproject["tool"]["setuptools"]["package-data"]["daqd"]) == checkpoint.PACKAGE_DATA
-    h = checkpoint.source_hash()
-    assert len(h) == 64 and h == checkpoint.source_hash()
+def _package_copy(dest: Path, *edited: str) -> Path:
+    """A copy of the daqd package with ``edited`` files changed (a comment appended)."""
+    shutil.copytree(Path(checkpoint.__file__).parent, dest, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in edited:
+        with open(dest / name, "a") as f:
+            f.write("\n# edited\n")
+    return dest
+
+
+def test_editing_plots_or_the_cli_keeps_a_discovery_checkpoint(tmp_path, monkeypatch):
+    """The key hashes what a discovery run executes: a checkpoint written before an edit
+    of the figures or the CLI loads after it; one of the loop's code does not."""
+    config = {"algo": "daqd", "budget": 900, "training": {"lr": 0.001}}
+
+    def code_of(root):
+        # the package as another process would see it after the edit (stages caches per root)
+        monkeypatch.setattr(checkpoint, "source_hash",
+                            lambda algo=None: stages.source_hash("discover", algo, root))
+
+    code_of(_package_copy(tmp_path / "before" / "daqd"))
+    run = make_run()
+    ckpt = Checkpoint(tmp_path / "r.ckpt.h5", config, algo="daqd")
+    ckpt.attach(run)
+    run.step()
+    ckpt.save(run, {})
+
+    code_of(_package_copy(tmp_path / "plots" / "daqd", "plots.py", "cli.py", "accuracy.py"))
+    assert Checkpoint(ckpt.path, config, algo="daqd").load() is not None
+    code_of(_package_copy(tmp_path / "loop" / "daqd", "models/ensemble.py"))
+    assert Checkpoint(ckpt.path, config, algo="daqd").load() is None
+
+
+def test_the_key_hashes_the_algorithms_code_only():
+    assert checkpoint.source_hash("daqd") == stages.source_hash("discover", "daqd")
+    assert checkpoint.source_hash("qd") != checkpoint.source_hash("daqd")  # DA-QD's models
+    assert len(checkpoint.source_hash()) == 64
 
 
 def test_unreadable_checkpoint_is_ignored_with_a_warning(tmp_path, caplog):

@@ -358,29 +358,6 @@ def test_config_subtrees_are_accepted_by_the_package():
 # --------------------------------------------------------------------------------------
 
 
-def _smk_globals():
-    """STAGE_SOURCES / UNTRACKED_SOURCES of common.smk, read without Snakemake."""
-    text = (REPO / "workflow/rules/common.smk").read_text()
-    start = text.index("\nCORE = ")
-    end = text.index("\n", text.index("\nUNTRACKED_SOURCES = ") + 1)
-    ns = {}
-    exec(text[start:end], ns)
-    return ns
-
-
-def test_every_package_module_is_an_input_of_some_stage():
-    ns = _smk_globals()
-    claimed = {p for parts in ns["STAGE_SOURCES"].values() for p in parts} | set(ns["UNTRACKED_SOURCES"])
-    pkg = REPO / "daqd"
-    for f in pkg.rglob("*.py"):
-        rel = f.relative_to(pkg)
-        if "__pycache__" in rel.parts:
-            continue
-        assert rel.parts[0] in claimed or str(rel) in claimed, f"daqd/{rel} is not an input of any rule"
-    for part in claimed:
-        assert (pkg / part).exists(), f"common.smk lists daqd/{part}, which does not exist"
-
-
 def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
     wf = touched_workflow(tmp_path, SMOKE)
     cf = ("--configfile", SMOKE)
@@ -393,9 +370,9 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
                                 "all": 1}
     snakemake(wf, "-c1", "--touch", *cf)
 
-    with open(wf / "daqd/navigation/__init__.py", "a") as f:
+    with open(wf / "daqd/navigation/rte.py", "a") as f:
         f.write("\n# edited\n")
-    # render.py replays the GP and draws the maze: the skill sheet reruns too
+    # render.py replays trials with RTE's world: the skill sheet reruns too
     assert dry_run(wf, *cf) == {k: full[k] for k in (*TRIAL_DOWNSTREAM, "render_skills")}
     snakemake(wf, "-c1", "--touch", *cf)
 
@@ -408,6 +385,18 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
     with open(wf / "daqd/cli.py", "a") as f:
         f.write("\n# edited\n")
     assert dry_run(wf, *cf) == {}
+
+
+def test_editing_accuracy_reruns_the_figure_that_uses_it(tmp_path):
+    """accuracy.py is run by the model-accuracy figure (through plots.py), so an edit
+    reruns it; it is code of no other stage (nothing else is planned)."""
+    wf = touched_workflow(tmp_path, SMOKE)
+    with open(wf / "daqd/accuracy.py", "a") as f:
+        f.write("\n# edited\n")
+    jobs = dry_run(wf, "--configfile", SMOKE)
+    assert jobs.get("plot_model_accuracy") == 1
+    assert set(jobs) <= {"plot_sample_efficiency", "plot_repertoire", "plot_navigation", "plot_navigation_paths",
+                         "plot_model_accuracy", "plot_model_check", "all"}, jobs
 
 
 def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):

@@ -7,7 +7,7 @@ rule table1:
         transfer=expand(PATH.transfer, seed=SEEDS),
         qd_equivalent=expand(PATH.forward_run, baseline="qd_equivalent", seed=SEEDS),
         qd_upper=expand(PATH.forward_run, baseline="qd_upper", seed=SEEDS),
-        code=stage_sources("table1"),
+        code=stage_sources("aggregate"),
     output:
         csv=report(
             "results/table1.csv",
@@ -150,7 +150,7 @@ rule plot_navigation_paths:
     input:
         csv=rules.navigation_table.output.csv,
         trials=navigation_trials(),
-        code=stage_sources("plot_paths"),
+        code=stage_sources("plot"),
     output:
         png=report(
             "results/figures/navigation_paths.png",

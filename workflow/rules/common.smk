@@ -1,7 +1,8 @@
 # Helpers shared by the rules: the output paths (written once, here), config lookups,
 # the config subtrees each stage receives (the sections the algorithm registry
-# daqd.algorithms names), and the daqd sources each stage runs (listed as inputs so that
-# an edit reruns exactly the stages it affects; see notes/workflow.md).
+# daqd.algorithms names), and the daqd sources each stage runs (computed by daqd.stages
+# and listed as inputs, so that an edit reruns exactly the stages it affects; see
+# notes/workflow.md).
 
 import importlib.util
 import json
@@ -10,9 +11,9 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from snakemake.exceptions import WorkflowError
-from snakemake.logging import logger
 from snakemake.utils import validate
 
+from daqd import stages as daqd_stages
 from daqd.algorithms import ALGORITHMS, sections_of
 
 
@@ -157,65 +158,16 @@ def _daqd_dir():
 
 
 DAQD_DIR = _daqd_dir()
-MISSING_SOURCES = set()
 
 
-def sources(*parts):
-    """Sorted files of daqd/<part> for each part (a module file or a subpackage,
-    recursively, without caches). Parts not written yet are skipped with a warning."""
-    files = set()
-    for part in parts:
-        path = DAQD_DIR / part
-        if path.is_dir():
-            files.update(
-                p
-                for p in path.rglob("*")
-                if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"
-            )
-        elif path.is_file():
-            files.add(path)
-        elif part not in MISSING_SOURCES:
-            MISSING_SOURCES.add(part)
-            logger.warning(f"daqd source not found (not an input yet): {path}")
-    return sorted(str(f) for f in files)
-
-
-# What each stage runs. The shared core: version (written into every file), the typed
-# config machinery and the HDF5 layer. Not listed on purpose (UNTRACKED_SOURCES): cli.py
-# only parses arguments, and listing it would rerun every stage for a change to one
-# subcommand (after changing what a stage's options mean, use `-R <rule>`); inspect.py
-# and benchmarks/ are not run by any rule.
-CORE = ("__init__.py", "config.py", "h5.py", "rng.py", "atomic.py")
-SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
-# the loop and the registry; models/config.py holds the model sections the registry knows
-LOOP = ("qd", "experiment.py", "checkpoint.py", "algorithms.py", "models/__init__.py", "models/config.py")
-STAGE_SOURCES = {
-    # an algorithm's job adds the parts its registry entry lists (M-QD, DA-QD: models/)
-    "discover": CORE + SIMULATION + LOOP,
-    "transfer": CORE + SIMULATION + LOOP + ("models", "transfer.py"),
-    "navigate": CORE + SIMULATION + ("qd", "navigation"),
-    "aggregate": CORE + ("aggregate.py", "algorithms.py"),
-    "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
-    # labels and colours (algorithms.py), Fig. 5's repertoire names and order (aggregate.py)
-    "model_check": CORE + SIMULATION + ("qd", "models", "model_check.py"),
-    # model_check.py: the columns of the model-check figure
-    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py", "model_check.py"),
-    "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
-    "render": CORE + SIMULATION + ("render.py", "navigation"),  # replays skills, the GP and the maze
-}
-# not run by any rule: cli.py only parses arguments (listing it would rerun every stage
-# for a change to one subcommand); the rest serves inspect, benchmarks, the schema and
-# `daqd reference` (run by hand after the workflow)
-UNTRACKED_SOURCES = ("cli.py", "inspect.py", "accuracy.py", "schema.py", "benchmarks", "reference.py")
-
-
-def stage_sources(stage):
-    return sources(*STAGE_SOURCES[stage])
-
-
-def algorithm_sources(algo):
-    """What a discovery job of `algo` runs: the loop plus its registry entry's parts."""
-    return sources(*STAGE_SOURCES["discover"], *ALGORITHMS[algo].sources)
+def stage_sources(stage, algo=None):
+    """The daqd files stage `stage` runs (a discovery job: with its algorithm's parts),
+    as computed from the code by daqd.stages, read from DAQD_DIR itself (a copy of the
+    package is judged by its own imports)."""
+    try:
+        return [str(DAQD_DIR / f) for f in daqd_stages.stage_sources(stage, algo, DAQD_DIR)]
+    except daqd_stages.StagesError as e:
+        raise WorkflowError(f"daqd.stages: {e}") from None
 
 
 # --------------------------------------------------------------------------------------

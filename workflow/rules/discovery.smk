@@ -8,7 +8,7 @@ rule discover:
     The QD run also stores the QD@B snapshot that navigation uses (and its final archive
     is QD@upper)."""
     input:
-        code=lambda wc: algorithm_sources(wc.algo),
+        code=lambda wc: stage_sources("discover", wc.algo),
     output:
         run=PATH.omni_run,
     log:
@@ -37,7 +37,7 @@ rule discover_daqd:
     """DA-QD (and the invariant DA-QD) on the omni task: the repertoire of Fig. 3 and the
     dynamics model reused by Table I (transfer), kept at the model-check counts too."""
     input:
-        code=algorithm_sources("daqd"),
+        code=lambda wc: stage_sources("discover", wc.algo),
     output:
         run=PATH.omni_run,
         model=PATH.model,
@@ -68,7 +68,7 @@ rule discover_forward:
     """QD on the forward task: QD (Equivalent) and QD (Upp. Baseline) of Table I."""
     input:
         unpack(forward_inputs),
-        code=algorithm_sources("qd"),
+        code=stage_sources("discover", "qd"),
     output:
         run=PATH.forward_run,
     log:

@@ -48,13 +48,14 @@ class Stage:
     per_algorithm: bool = False
 
 
-# The entries are the stage modules, not cli.py. The CLI only parses arguments and
-# dispatches: its file is not part of any stage, since an edit to one subcommand would
-# otherwise rerun every stage and discard every discovery checkpoint (after changing
-# what an option means, force the stage: `snakemake -R <rule>`). Nor is this module:
-# it decides which files are inputs, not what a stage computes, so a change here shows
-# as a change of the input sets (the checkpoint importing it does not make it code of
-# the loop).
+# The entries are the stage modules, not cli.py. The CLI is the layer that parses
+# arguments and dispatches to them; as code of every stage, an edit to one subcommand
+# would rerun every stage and throw away every discovery checkpoint. What it still
+# works out itself (the stage config merged from --config and --config-json, the budget
+# of --budget-from) reaches the stage as values (and the checkpoint key through the
+# resolved config); after changing what an option means, force the stage
+# (`snakemake -R <rule>`). Nor is this module code of a stage: it decides which files
+# are inputs, not what a stage computes (the checkpoint imports it to hash them).
 STAGES = {
     "discover": Stage("discover", ("daqd.experiment",), per_algorithm=True),
     "transfer": Stage("transfer", ("daqd.transfer",)),
@@ -141,13 +142,22 @@ def _literal(node) -> str | None:
     return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
 
 
+def _package_prefix(node) -> str | None:
+    """``daqd.x`` of an f-string ``f"daqd.x.{name}"``, else None."""
+    if not isinstance(node, ast.JoinedStr) or not node.values:
+        return None
+    head = _literal(node.values[0])
+    return head.rstrip(".") if head is not None and head.startswith(PACKAGE + ".") else None
+
+
 def _call_name(node: ast.Call) -> str | None:
     f = node.func
     return f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
 
 
 class _Reader(ast.NodeVisitor):
-    """The package imports of one module, each with the top-level function holding it."""
+    """The package imports of one module, each with the top-level function holding it
+    (``top``, set by the caller for each statement of the module's body)."""
 
     def __init__(self, module: str, is_package: bool, where: str):
         self.package = module if is_package else module.rpartition(".")[0]
@@ -161,24 +171,6 @@ class _Reader(ast.NodeVisitor):
     def _add(self, module: str) -> None:
         if module == PACKAGE or module.startswith(PACKAGE + "."):
             self.found.append((self.top, module))
-
-    def _function(self, node) -> None:
-        if self.top is None and self._depth == 0:
-            self.top = node.name
-            self.generic_visit(node)
-            self.top = None
-        else:
-            self.generic_visit(node)
-
-    _depth = 0
-
-    def visit_ClassDef(self, node):
-        # a method's imports belong to no registry part: they count for every user
-        self._depth += 1
-        self.generic_visit(node)
-        self._depth -= 1
-
-    visit_FunctionDef = visit_AsyncFunctionDef = _function
 
     def visit_Import(self, node):
         for alias in node.names:
@@ -209,10 +201,9 @@ class _Reader(ast.NodeVisitor):
                 if text.startswith("."):
                     raise StagesError(f"{self.where}: import_module({text!r}): give the absolute name")
                 self._add(text)
-            elif isinstance(first, ast.JoinedStr) and _literal(first.values[0]) is not None \
-                    and _literal(first.values[0]).startswith(PACKAGE + "."):
+            elif _package_prefix(first) is not None:
                 # f"daqd.benchmarks.{name}": any module of that package may run
-                self.found.append((self.top, _literal(first.values[0]).rstrip(".") + ".*"))
+                self.found.append((self.top, _package_prefix(first) + ".*"))
             else:
                 raise StagesError(f"{self.where}:{node.lineno}: import_module of a computed name: "
                                   "the closure cannot know which module runs")
@@ -253,7 +244,10 @@ def _read(root: Path, rel: str) -> _Imports:
     module = _module_name(rel)
     tree = ast.parse(path.read_bytes(), filename=str(path))
     reader = _Reader(module, rel.endswith("__init__.py"), where)
-    reader.visit(tree)
+    for statement in tree.body:
+        # a method's imports belong to no registry part: they count for every user
+        reader.top = statement.name if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef)) else None
+        reader.visit(statement)
 
     def resolve(found) -> set[str]:
         out = set()
@@ -323,7 +317,8 @@ def _closure(root: Path, modules, algorithms) -> set[str]:
         registry = _registry(root)
         unknown = sorted(pending - set(registry))
         if unknown:
-            raise StagesError(f"unknown algorithm {unknown[0]!r}; the registry ({REGISTRY_MODULE}) has {sorted(registry)}")
+            raise StagesError(f"unknown algorithm {unknown[0]!r}; "
+                              f"the registry ({REGISTRY_MODULE}) has {sorted(registry)}")
         for algo in pending:
             todo.extend(registry[algo])
         added |= pending

@@ -63,7 +63,8 @@ def test_discovery_runs_its_algorithms_parts_only():
     # the registry builds surrogates inside its part functions: QD imports no model
     assert not {"models/ensemble.py", "models/surrogates.py", "models/direct.py"} & qd
     assert not {"plots.py", "aggregate.py", "transfer.py", "navigation/rte.py", "render.py"} & qd
-    assert {"models/surrogates.py", "models/ensemble.py", "models/training.py"} <= set(stage_sources("discover", "daqd"))
+    daqd = set(stage_sources("discover", "daqd"))
+    assert {"models/surrogates.py", "models/ensemble.py", "models/training.py"} <= daqd
     assert "models/direct.py" in stage_sources("discover", "mqd")
     assert set(stage_sources("discover")) == qd  # QD's parts import nothing beyond the loop
     # transfer builds QD by name (get_algorithm("qd")) and runs its imagination itself
@@ -248,8 +249,10 @@ def toy(tmp_path, **extra) -> Path:
 
 def test_closure_follows_every_kind_of_import(tmp_path):
     root = toy(tmp_path)
-    assert stage_sources("plot", None, root) == ("__init__.py", "a.py", "c.py", "plots.py", "sub/__init__.py", "sub/b.py")
-    assert stage_sources("render", None, root) == ("__init__.py", "c.py", "kinds/__init__.py", "kinds/one.py", "render.py")
+    assert stage_sources("plot", None, root) == ("__init__.py", "a.py", "c.py", "plots.py",
+                                                 "sub/__init__.py", "sub/b.py")
+    assert stage_sources("render", None, root) == ("__init__.py", "c.py", "kinds/__init__.py", "kinds/one.py",
+                                                   "render.py")
     assert stage_sources("navigate", None, root) == ("__init__.py", "mapsy.py", "navigation/__init__.py",
                                                      "navigation/maps/m.txt", "navigation/rte.py")
 

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from daqd import atomic, h5
+from daqd.errors import InputError
 
 TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
 TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
@@ -38,10 +39,6 @@ def written_files(table: str, out) -> list[Path]:
     """Every file ``daqd aggregate TABLE --out OUT`` writes, OUT first."""
     out = Path(out)
     return [out] + [out.with_suffix(s) if s.startswith(".") else out.with_name(out.stem + s) for s in COMPANIONS[table]]
-
-
-class InputError(ValueError):
-    """The inputs of a table do not belong together; the message names the files."""
 
 
 def _file_key(path):
@@ -400,7 +397,7 @@ def sample_efficiency_ratio(long: pd.DataFrame, reference: str = RATIO_REFERENCE
     for algo in model_based:
         for seed, run in long[long.algorithm == algo].groupby("seed"):
             if seed not in refs:
-                raise ValueError(f"no {reference} run with seed {seed} to compare {algo} seed {seed} with")
+                raise InputError(f"no {reference} run with seed {seed} to compare {algo} seed {seed} with")
             ref = refs[seed]
             final = run.sort_values("n_evals").iloc[-1]
             budget, ref_budget = int(final.n_evals), int(ref.n_evals.max())

@@ -68,6 +68,7 @@ from pathlib import Path
 import numpy as np
 
 from daqd import __version__, h5
+from daqd.errors import DaqdError
 
 log = logging.getLogger(__name__)
 
@@ -412,7 +413,7 @@ def _replay_header(state: dict) -> dict | None:
     return replay if isinstance(replay, dict) and "states" not in replay else None
 
 
-class CheckpointError(ValueError):
+class CheckpointError(DaqdError, ValueError):
     """A checkpoint that cannot be loaded (a missing store, a digest that differs, ...)."""
 
 

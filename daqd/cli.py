@@ -1,8 +1,16 @@
 """The ``daqd`` command: one subcommand per pipeline stage, plus inspect and bench.
 
-Every stage takes its whole hyperparameter subtree as JSON (``--config-json``)
-or as a YAML/JSON file (``--config``), so Snakemake's ``params:`` reach it
-unchanged; unknown keys are errors that name the key.
+A thin layer: it parses arguments, refuses outputs that could not be written (or would
+overwrite an input) before any compute, and calls the package. What a stage runs with
+is settled in the package (``daqd.stage_config``: the config file and JSON merged, the
+budget resolved), so the run does not depend on this file. Every stage takes its whole
+hyperparameter subtree as JSON (``--config-json``) or as a YAML/JSON file
+(``--config``), so Snakemake's ``params:`` reach it unchanged; unknown keys are errors
+that name the key.
+
+Errors: a :class:`daqd.errors.DaqdError` (bad input) or an ``OSError`` naming a file
+(missing, unreadable, a full disk) prints one line and exits 2; anything else is a bug
+in daqd and shows its traceback.
 """
 
 from __future__ import annotations
@@ -15,47 +23,8 @@ import os
 import sys
 from pathlib import Path
 
-
-def deep_merge(base: dict, override: dict) -> dict:
-    """``override`` merged into ``base`` key by key at every depth (as Snakemake
-    merges --configfile): a section given in both keeps the keys only one has."""
-    out = dict(base)
-    for key, value in override.items():
-        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
-
-
-def _stage_config(args) -> dict:
-    from daqd.config import ConfigError
-
-    data = {}
-    if getattr(args, "config", None):
-        import yaml
-
-        path = Path(args.config)
-        if not path.exists():
-            raise ConfigError(f"--config {path}: no such file")
-        if not path.is_file():
-            raise ConfigError(f"--config {path}: not a file")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except UnicodeDecodeError as e:
-            raise ConfigError(f"--config {path}: not a text file (YAML or JSON): byte {e.start} is not UTF-8") from None
-        except yaml.YAMLError as e:
-            where = getattr(e, "problem_mark", None)
-            at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
-            raise ConfigError(f"--config {path}: not valid YAML{at}: {getattr(e, 'problem', e)}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"--config {path}: the stage config must be a mapping, got {type(data).__name__}")
-    if getattr(args, "config_json", None):
-        try:
-            extra = json.loads(args.config_json)
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"--config-json is not valid JSON: {e}") from None
-        if not isinstance(extra, dict):
-            raise ConfigError(f"--config-json: the stage config must be a JSON object, got {type(extra).__name__}")
-        data = deep_merge(data, extra)
-    return data
+from daqd.errors import DaqdError
+from daqd.stage_config import deep_merge, stage_config
 
 
 #: the largest seed numpy's SeedSequence and an HDF5 int64 attribute both hold
@@ -217,23 +186,97 @@ def check_distinct(inputs, outputs, folders=()) -> None:
                                   "move it out or give another folder")
 
 
-def _add_worker_options(p, workers_help: str):
+def _size(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    try:
+        return int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels (e.g. 320x240), got {text!r}") from None
+
+
+# --- options: each declared once, listed in order by every stage that has it -----------
+#
+# Not argparse's ``parents=``: a parent's options come first in every usage line and
+# help (reordering them all), and its Action objects are shared, so a stage could not
+# say what its own --out is.
+
+
+def _spec_file(spec):
+    """The file of ``RUN.h5[:EVALS]``."""
+    from daqd.h5 import parse_spec
+
+    return None if spec is None else parse_spec(spec)[0]
+
+
+class Option:
+    """One ``add_argument`` call, and what the path it names is to the checks run
+    before any compute: ``role`` "in" (read), "out" (written: must be writable and no
+    input or other output) or "folder" (replaced as a whole: may hold no input);
+    ``spec`` for a ``RUN.h5[:EVALS]`` value. Calling it gives a copy with some keyword
+    arguments changed (a stage's own help for a shared option)."""
+
+    def __init__(self, *flags: str, role: str | None = None, spec: bool = False, **kwargs):
+        self.flags, self.role, self.spec, self.kwargs = flags, role, spec, kwargs
+
+    def __call__(self, **changes) -> "Option":
+        return Option(*self.flags, role=self.role, spec=self.spec, **{**self.kwargs, **changes})
+
+    @property
+    def dest(self) -> str:
+        return self.kwargs.get("dest") or self.flags[-1].lstrip("-").replace("-", "_")
+
+    @property
+    def name(self) -> str:
+        """How the errors name it: the flag, or a positional's metavar."""
+        return self.flags[0] if self.flags[0].startswith("-") else self.kwargs.get("metavar", self.flags[0])
+
+    def add_to(self, parser) -> None:
+        parser.add_argument(*self.flags, **self.kwargs)
+
+    def paths(self, args) -> list[tuple[str, object]]:
+        value = getattr(args, self.dest, None)
+        values = value if isinstance(value, list) else [value]
+        return [(self.name, _spec_file(v) if self.spec else v) for v in values if v is not None]
+
+
+SEED = Option("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
+OUT = Option("--out", required=True, role="out")
+NO_PROGRESS = Option("--no-progress", action="store_true", help="no progress bar")
+CONFIG = (
+    Option("--config", metavar="FILE", role="in", help="YAML or JSON file with the stage's hyperparameters"),
+    Option("--config-json", metavar="JSON",
+           help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors"),
+)
+DAMAGE = Option("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
+WORLD = Option("--world", choices=["sim", "reality-gap"], default="sim",
+               help="the discovery simulator, or one with perturbed physics standing in for the real robot")
+
+
+def WORKERS(workers_help: str) -> tuple[Option, Option]:
     """--workers (simulator processes) and --threads (torch threads), both bounded by the cores."""
-    p.add_argument("--workers", type=_workers, default=1, help=workers_help)
-    p.add_argument("--threads", type=_thread_count, default=None,
-                   help="torch threads, at most the cores available (default: --workers)")
+    return (Option("--workers", type=_workers, default=1, help=workers_help),
+            Option("--threads", type=_thread_count, default=None,
+                   help="torch threads, at most the cores available (default: --workers)"))
 
 
-def _add_config_options(p):
-    p.add_argument("--config", metavar="FILE", help="YAML or JSON file with the stage's hyperparameters")
-    p.add_argument(
-        "--config-json", metavar="JSON",
-        help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors",
-    )
+def _stage(sub, name: str, options, func, *, extra_files=None, **parser_kwargs):
+    """Subcommand ``name`` with ``options`` in this order; ``extra_files(args)`` gives
+    (inputs, outputs) the options do not name (files written beside --out)."""
+    p = sub.add_parser(name, **parser_kwargs)
+    options = [o for group in options for o in (group if isinstance(group, tuple) else (group,))]
+    for option in options:
+        option.add_to(p)
+    p.set_defaults(func=func, options=options, extra_files=extra_files)
+    return p
 
 
-def _config_inputs(args) -> list:
-    return [("--config", getattr(args, "config", None))]
+def _named(args, role: str) -> list[tuple[str, object]]:
+    """The paths the parsed command's options of ``role`` name, as (what, path)."""
+    return [p for o in getattr(args, "options", []) if o.role == role for p in o.paths(args)]
+
+
+def _stage_config(args) -> dict:
+    return stage_config(getattr(args, "config", None), getattr(args, "config_json", None))
 
 
 def _threads(n: int):
@@ -247,37 +290,29 @@ def _threads(n: int):
 
 def cmd_discover(args):
     from daqd.algorithms import get_algorithm
-    from daqd.config import ConfigError
     from daqd.experiment import DiscoverStage, discover
+    from daqd.stage_config import resolve_budget
 
-    if (args.budget is None) == (args.budget_from is None):
-        raise ConfigError("give --budget N or --budget-from TRANSFER.h5" + (", not both" if args.budget else ""))
+    budget = resolve_budget(args.budget, args.budget_from, args.snapshots)
     stage = DiscoverStage(_stage_config(args))
-    budget, budget_from = args.budget, None
-    if args.budget_from:
-        from daqd.transfer import budget_source
-
-        budget_from = budget_source(args.budget_from)
-        budget = budget_from["imagined_size"]
-        logging.info("budget from %s: %d evaluations", args.budget_from, budget)
+    if budget.source is not None:
+        logging.info("budget from %s: %d evaluations", args.budget_from, budget.evaluations)
     if get_algorithm(args.algo).model_based:
         _threads(args.threads)
     discover(
-        args.task, args.algo, budget, args.seed, args.out, stage=stage, snapshots=args.snapshots,
+        args.task, args.algo, budget.evaluations, args.seed, args.out, stage=stage, snapshots=args.snapshots,
         workers=args.workers, model_out=args.model_out, progress=not args.no_progress,
-        checkpoint_every_s=args.checkpoint_every, budget_from=budget_from,
+        checkpoint_every_s=args.checkpoint_every, budget_from=budget.source,
     )
     print(args.out)
 
 
-def _discover_files(args):
+def _checkpoint_files(args):
     from daqd.checkpoint import store_path
     from daqd.experiment import checkpoint_path
 
     ckpt = checkpoint_path(args.out)
-    outputs = [("--out", args.out), ("--model-out", args.model_out), ("the checkpoint of --out", ckpt),
-               ("the checkpoint's episode store", store_path(ckpt))]
-    return [("--budget-from", args.budget_from), *_config_inputs(args)], outputs
+    return [], [("the checkpoint of --out", ckpt), ("the checkpoint's episode store", store_path(ckpt))]
 
 
 def _algorithm_help() -> str:
@@ -288,39 +323,37 @@ def _algorithm_help() -> str:
 
 def _add_discover(sub):
     from daqd.algorithms import ALGORITHMS
+    from daqd.tasks import TASKS
 
-    p = sub.add_parser(
-        "discover",
+    _stage(sub, "discover", [
+        Option("--task", choices=list(TASKS), default="omni", help="skill space (default omni)"),
+        Option("--algo", choices=list(ALGORITHMS), required=True, help=_algorithm_help()),
+        Option("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)"),
+        Option("--budget-from", metavar="TRANSFER.h5", role="in",
+               help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
+                    "the run file records that transfer (attribute budget_from), which Table I checks"),
+        SEED,
+        WORKERS("simulator processes, at most the cores available (default 1)"),
+        OUT(help="run file to write (HDF5, format daqd.run)"),
+        Option("--snapshots", type=_int_list, default=[], metavar="N,N,...",
+               help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
+                    "a snapshot only observes (the run is the same run without it). With --model-out, "
+                    "the model in force then: inside a batch the model that chose that batch, at a "
+                    "batch's end the model trained after it"),
+        Option("--model-out", role="out",
+               help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
+                    "M-QD and DA-QD runs also keep their prediction records in OUT"),
+        Option("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
+               help="seconds between resume checkpoints (default 60)"),
+        NO_PROGRESS,
+        CONFIG,
+    ], cmd_discover, extra_files=_checkpoint_files,
         help=f"learn a repertoire ({', '.join(a.label for a in ALGORITHMS.values())})",
         description=(
             "Learn a skill repertoire in the pybullet hexapod. Budgets count real (simulator) "
             "evaluations. A killed run started again with the same arguments resumes from its "
             "checkpoint (OUT's stem + .ckpt.h5) and ends with the same file."
-        ),
-    )
-    from daqd.tasks import TASKS
-
-    p.add_argument("--task", choices=list(TASKS), default="omni", help="skill space (default omni)")
-    p.add_argument("--algo", choices=list(ALGORITHMS), required=True, help=_algorithm_help())
-    p.add_argument("--budget", type=_positive_int, help="real evaluations (e.g. 50000 or 5e4)")
-    p.add_argument("--budget-from", metavar="TRANSFER.h5",
-                   help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
-                        "the run file records that transfer (attribute budget_from), which Table I checks")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
-    _add_worker_options(p, "simulator processes, at most the cores available (default 1)")
-    p.add_argument("--out", required=True, help="run file to write (HDF5, format daqd.run)")
-    p.add_argument("--snapshots", type=_int_list, default=[], metavar="N,N,...",
-                   help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
-                        "a snapshot only observes (the run is the same run without it). With --model-out, "
-                        "the model in force then: inside a batch the model that chose that batch, at a "
-                        "batch's end the model trained after it")
-    p.add_argument("--model-out", help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
-                                        "M-QD and DA-QD runs also keep their prediction records in OUT")
-    p.add_argument("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
-                   help="seconds between resume checkpoints (default 60)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_config_options(p)
-    p.set_defaults(func=cmd_discover, files=_discover_files)
+        ))
 
 
 # --- transfer ---------------------------------------------------------------------
@@ -338,22 +371,22 @@ def cmd_transfer(args):
 
 
 def _add_transfer(sub):
-    p = sub.add_parser(
-        "transfer", help="learn a forward-gait repertoire in imagination with a DA-QD model (Table I)",
+    _stage(sub, "transfer", [
+        Option("--model", required=True, role="in",
+               help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)"),
+        Option("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)"),
+        SEED,
+        WORKERS("simulator processes for the real evaluations"),
+        OUT(help="transfer file to write (daqd.transfer)"),
+        NO_PROGRESS,
+        CONFIG,
+    ], cmd_transfer,
+        help="learn a forward-gait repertoire in imagination with a DA-QD model (Table I)",
         description=(
             "Continual skill acquisition (paper §V-C): QD on the forward task purely in imagination with "
-            "the frozen omni dynamics model, then every imagined skill, and the 20 lowest-disagreement "
-            "skills (20-shot, 0-shot), executed in the simulator."),
-    )
-    p.add_argument("--model", required=True, help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)")
-    p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
-    _add_worker_options(p, "simulator processes for the real evaluations")
-    p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
-    p.add_argument("--no-progress", action="store_true")
-    _add_config_options(p)
-    p.set_defaults(func=cmd_transfer, files=lambda args: (
-        [("--model", args.model), *_config_inputs(args)], [("--out", args.out)]))
+            "the frozen omni dynamics model, then every imagined skill, and the few_shot lowest-disagreement "
+            "skills (default 20, the paper's 20-shot) and the best of them by imagined return (0-shot), "
+            "executed in the simulator."))
 
 
 # --- model-check ------------------------------------------------------------------
@@ -369,23 +402,21 @@ def cmd_model_check(args):
 
 
 def _add_model_check(sub):
-    p = sub.add_parser(
-        "model-check", help="a dynamics model on skills it did not choose: error, amplification, equivariance",
+    _stage(sub, "model-check", [
+        Option("--model", required=True, role="in", help="the run's dynamics-model file (daqd.dynamics_model)"),
+        Option("--run", required=True, role="in", help="the DA-QD run file the model was learnt in (daqd.run)"),
+        Option("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)"),
+        WORKERS("simulator processes"),
+        OUT(help="CSV to write"),
+    ], cmd_model_check,
+        help="a dynamics model on skills it did not choose: error, amplification, equivariance",
         description=(
             "Breed --offspring genotypes from the run's final archive with the loop's variation (unfiltered), "
             "simulate them, and imagine them with every model snapshot of the model file and the final model. "
             "One CSV row per model: median descriptor error in l (the run's scoring, member 0, members' mean), "
             "the slope of predicted against real displacement (> 1: the model amplifies motion), the rank "
             "correlation of disagreement with error, and how far the model's prediction moves when the start "
-            "is shifted by 0.3 m or turned by 90 degrees (a model of the physics: not at all, or turned)."),
-    )
-    p.add_argument("--model", required=True, help="the run's dynamics-model file (daqd.dynamics_model)")
-    p.add_argument("--run", required=True, help="the DA-QD run file the model was learnt in (daqd.run)")
-    p.add_argument("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)")
-    _add_worker_options(p, "simulator processes")
-    p.add_argument("--out", required=True, help="CSV to write")
-    p.set_defaults(func=cmd_model_check, files=lambda args: (
-        [("--model", args.model), ("--run", args.run)], [("--out", args.out)]))
+            "is shifted by 0.3 m or turned by 90 degrees (a model of the physics: not at all, or turned)."))
 
 
 # --- navigate ---------------------------------------------------------------------
@@ -401,138 +432,110 @@ def cmd_navigate(args):
 
 
 def _add_navigate(sub):
-    p = sub.add_parser(
-        "navigate", help="reach a goal in a maze with RTE (GP + MCTS) and a repertoire (Fig. 5)",
+    _stage(sub, "navigate", [
+        Option("--repertoire", required=True, metavar="RUN.h5[:EVALS]", role="in", spec=True,
+               help="run file, optionally with the snapshot's evaluation count (e.g. qd/run.h5:50000)"),
+        DAMAGE,
+        WORLD,
+        SEED,
+        OUT(help="trial file to write (daqd.navigation_trial)"),
+        NO_PROGRESS,
+        CONFIG,
+    ], cmd_navigate,
+        help="reach a goal in a maze with RTE (GP + MCTS) and a repertoire (Fig. 5)",
         description="One reset-free RTE trial in pybullet: plan with MCTS over the GP-corrected repertoire, "
-                    "execute, observe, update, until the goal, a collision or the action cap.",
-    )
-    p.add_argument("--repertoire", required=True, metavar="RUN.h5[:EVALS]",
-                   help="run file, optionally with the snapshot's evaluation count (e.g. qd/run.h5:50000)")
-    p.add_argument("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
-    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim",
-                   help="the discovery simulator, or one with perturbed physics standing in for the real robot")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
-    p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
-    p.add_argument("--no-progress", action="store_true")
-    _add_config_options(p)
-    p.set_defaults(func=cmd_navigate, files=lambda args: (
-        [("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)], [("--out", args.out)]))
+                    "execute, observe, update, until the goal, a collision or the action cap.")
 
 
 # --- aggregate / plot -------------------------------------------------------------
 
 
-def _spec_file(spec):
-    """The file of ``RUN.h5[:EVALS]``."""
-    from daqd.h5 import parse_spec
-
-    return None if spec is None else parse_spec(spec)[0]
+def _inputs(flag: str, metavar: str, **kwargs) -> Option:
+    return Option(flag, nargs="+", required=True, metavar=metavar, role="in", **kwargs)
 
 
-def _each(flag: str, paths) -> list:
-    return [(flag, p) for p in paths or ()]
-
-
-def _aggregate_files(args):
-    from daqd.aggregate import written_files
-
-    if args.table == "table1":
-        inputs = _each("--transfer", args.transfer) + _each("--qd-equivalent", args.qd_equivalent) + \
-            _each("--qd-upper", args.qd_upper)
-    else:
-        inputs = _each("--" + TABLES[args.table][1], getattr(args, TABLES[args.table][1]))
-    out, *beside = written_files(args.table, args.out)
-    return inputs, [("--out", out)] + [("the table written beside --out", p) for p in beside]
-
-
-#: table -> (writer in daqd.aggregate, the option naming its inputs); Table I apart
-TABLES = {"sample-efficiency": ("write_sample_efficiency", "runs"),
-          "sample-efficiency-ratio": ("write_sample_efficiency_ratio", "runs"),
-          "navigation": ("write_navigation", "trials")}
+#: table -> (writer in daqd.aggregate, help, its input options in the writer's order)
+TABLES = {
+    "table1": ("write_table1", "Table I from transfer files and forward QD runs (also writes .md and _long.csv)",
+               [_inputs("--transfer", "TRANSFER.h5"), _inputs("--qd-equivalent", "RUN.h5"),
+                _inputs("--qd-upper", "RUN.h5")]),
+    "sample-efficiency": ("write_sample_efficiency",
+                          "Fig. 3 curves: median and quartiles over seeds per algorithm "
+                          "(also writes _final.csv, and .md: size / QD-score at every algorithm's budget)",
+                          [_inputs("--runs", "RUN.h5")]),
+    "sample-efficiency-ratio": ("write_sample_efficiency_ratio",
+                                "for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, "
+                                "/ its budget (also writes .md)",
+                                [_inputs("--runs", "RUN.h5", help="the model-based runs and the QD runs of the same seeds")]),
+    "navigation": ("write_navigation", "one row per navigation trial (also writes .md: Fig. 5 as a table)",
+                   [_inputs("--trials", "TRIAL.h5")]),
+}
 
 
 def cmd_aggregate(args):
     from daqd import aggregate
 
+    writer, _, inputs = TABLES[args.table]
+    table = getattr(aggregate, writer)(*[getattr(args, o.dest) for o in inputs], args.out)
     if args.table == "table1":
-        print(aggregate.write_table1(args.transfer, args.qd_equivalent, args.qd_upper, args.out).to_string(index=False))
+        print(table.to_string(index=False))
     else:
-        writer, inputs = TABLES[args.table]
-        getattr(aggregate, writer)(getattr(args, inputs), args.out)
         # the Markdown summary written beside the CSV: what the README quotes
         print(Path(args.out).with_suffix(".md").read_text())
     print(args.out)
 
 
+def _beside_out(args):
+    from daqd.aggregate import written_files
+
+    _, *beside = written_files(args.table, args.out)
+    return [], [("the table written beside --out", p) for p in beside]
+
+
 def _add_aggregate(sub):
     p = sub.add_parser("aggregate", help="turn artefacts into the paper's tables (CSV)")
     t = p.add_subparsers(dest="table", required=True, metavar="TABLE")
-    a = t.add_parser("table1", help="Table I from transfer files and forward QD runs (also writes .md and _long.csv)")
-    a.add_argument("--transfer", nargs="+", required=True, metavar="TRANSFER.h5")
-    a.add_argument("--qd-equivalent", nargs="+", required=True, metavar="RUN.h5")
-    a.add_argument("--qd-upper", nargs="+", required=True, metavar="RUN.h5")
-    a.add_argument("--out", required=True)
-    a = t.add_parser("sample-efficiency", help="Fig. 3 curves: median and quartiles over seeds per algorithm "
-                     "(also writes _final.csv, and .md: size / QD-score at every algorithm's budget)")
-    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5")
-    a.add_argument("--out", required=True)
-    a = t.add_parser("sample-efficiency-ratio",
-                     help="for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, / its budget "
-                     "(also writes .md)")
-    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
-                   help="the model-based runs and the QD runs of the same seeds")
-    a.add_argument("--out", required=True)
-    a = t.add_parser("navigation", help="one row per navigation trial (also writes .md: Fig. 5 as a table)")
-    a.add_argument("--trials", nargs="+", required=True, metavar="TRIAL.h5")
-    a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_aggregate, files=_aggregate_files)
+    for name, (_, help_text, inputs) in TABLES.items():
+        _stage(t, name, [*inputs, OUT], cmd_aggregate, extra_files=_beside_out, help=help_text)
 
 
-#: figure -> (function in daqd.plots, the option naming its input)
-FIGURES = {"sample-efficiency": ("sample_efficiency", "csv"), "repertoire": ("repertoire", "run"),
-           "navigation": ("navigation", "csv"), "model-accuracy": ("model_accuracy", "runs"),
-           "navigation-paths": ("navigation_paths", "csv"), "model-check": ("model_check", "csvs")}
+#: figure -> (function in daqd.plots, help, the option naming its input)
+FIGURES = {
+    "sample-efficiency": ("sample_efficiency", "Fig. 3B/C from results/sample_efficiency.csv",
+                          Option("--csv", required=True, role="in")),
+    "repertoire": ("repertoire", "Fig. 3A: one omni repertoire's final positions and headings",
+                   Option("--run", required=True, metavar="RUN.h5[:EVALS]", role="in", spec=True)),
+    "navigation": ("navigation", "Fig. 5 box plots from results/navigation.csv",
+                   Option("--csv", required=True, role="in")),
+    "model-accuracy": ("model_accuracy",
+                       "predicted vs real outcomes of model-chosen skills, error per training call",
+                       _inputs("--runs", "RUN.h5",
+                               help="M-QD / DA-QD run files (the first of each algorithm gives the arrow panels)")),
+    "model-check": ("model_check", "error on unselected skills against evaluations seen (daqd model-check)",
+                    _inputs("--csvs", "CHECK.csv", help="daqd model-check outputs")),
+    "navigation-paths": ("navigation_paths", "Fig. 5B: each repertoire's median trial drawn in the maze",
+                         Option("--csv", required=True, role="in",
+                                help="results/navigation.csv (its `source` column names the trial files)")),
+}
 
 
 def cmd_plot(args):
     from daqd import plots
 
-    draw, source = FIGURES[args.figure]
+    draw, _, source = FIGURES[args.figure]
     plots.check_figure_path(args.out)  # before drawing
-    getattr(plots, draw)(getattr(args, source), args.out)
+    getattr(plots, draw)(getattr(args, source.dest), args.out)
     print(args.out)
-
-
-def _plot_files(args):
-    source = FIGURES[args.figure][1]
-    paths = getattr(args, source)
-    paths = [_spec_file(p) for p in (paths if isinstance(paths, list) else [paths])]
-    return _each("--" + source, paths), [("--out", args.out)]
 
 
 def _add_plot(sub):
     p = sub.add_parser("plot", help="draw the paper's figures (PNG)")
     f = p.add_subparsers(dest="figure", required=True, metavar="FIGURE")
-    a = f.add_parser("sample-efficiency", help="Fig. 3B/C from results/sample_efficiency.csv")
-    a.add_argument("--csv", required=True)
-    a.add_argument("--out", required=True)
-    a = f.add_parser("repertoire", help="Fig. 3A: one omni repertoire's final positions and headings")
-    a.add_argument("--run", required=True, metavar="RUN.h5[:EVALS]")
-    a.add_argument("--out", required=True)
-    a = f.add_parser("navigation", help="Fig. 5 box plots from results/navigation.csv")
-    a.add_argument("--csv", required=True)
-    a.add_argument("--out", required=True)
-    a = f.add_parser("model-accuracy", help="predicted vs real outcomes of model-chosen skills, error per training call")
-    a.add_argument("--runs", nargs="+", required=True, metavar="RUN.h5",
-                   help="M-QD / DA-QD run files (the first of each algorithm gives the arrow panels)")
-    a.add_argument("--out", required=True)
-    a = f.add_parser("model-check", help="error on unselected skills against evaluations seen (daqd model-check)")
-    a.add_argument("--csvs", nargs="+", required=True, metavar="CHECK.csv", help="daqd model-check outputs")
-    a.add_argument("--out", required=True)
-    a = f.add_parser("navigation-paths", help="Fig. 5B: each repertoire's median trial drawn in the maze")
-    a.add_argument("--csv", required=True, help="results/navigation.csv (its `source` column names the trial files)")
-    a.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_plot, files=_plot_files)
+    # in the order the help has always listed them
+    for name in ("sample-efficiency", "repertoire", "navigation", "model-accuracy", "model-check",
+                 "navigation-paths"):
+        _, help_text, source = FIGURES[name]
+        _stage(f, name, [source, OUT], cmd_plot, help=help_text)
 
 
 # --- inspect ----------------------------------------------------------------------
@@ -546,37 +549,26 @@ def cmd_inspect(args):
 
 
 def _add_inspect(sub):
-    p = sub.add_parser("inspect", help="describe a daqd HDF5 file",
-                       description="Show what a daqd file holds: format, config, archive, snapshots, metrics, model.")
-    p.add_argument("file")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.set_defaults(func=cmd_inspect)
+    _stage(sub, "inspect", [
+        Option("file", role="in"),
+        Option("--json", action="store_true", help="print one JSON object instead of text"),
+    ], cmd_inspect, help="describe a daqd HDF5 file",
+        description="Show what a daqd file holds: format, config, archive, snapshots, metrics, model.")
 
 
 # --- render -----------------------------------------------------------------------
 
 
-def _size(text: str) -> tuple[int, int]:
-    w, sep, h = text.lower().partition("x")
-    try:
-        return int(w), int(h)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels (e.g. 320x240), got {text!r}") from None
-
-
 def cmd_render(args):
-    from daqd.config import from_dict
+    from daqd.config import ConfigError, from_dict
     from daqd.render import RenderConfig, render
 
-    data = _stage_config(args)
-    for key in ("camera", "fps", "count"):
-        if getattr(args, key) is not None:
-            data[key] = getattr(args, key)
+    given = {key: getattr(args, key) for key in ("camera", "fps", "count") if getattr(args, key) is not None}
     if args.size is not None:
-        data["width"], data["height"] = args.size
-    config = from_dict(RenderConfig, data, "render")
+        given["width"], given["height"] = args.size
+    config = from_dict(RenderConfig, deep_merge(_stage_config(args), given), "render")
     if args.index is not None and args.count is not None:
-        raise ValueError("give --index or --count, not both")
+        raise ConfigError("give --index or --count, not both")
     done = render(args.file, args.out, config, indices=args.index, damage=args.damage, world=args.world,
                   repertoire=args.repertoire, progress=not args.no_progress)
     what = f"skills {done['indices']}" if done["kind"] == "skills" else "navigation replay"
@@ -584,31 +576,30 @@ def cmd_render(args):
 
 
 def _add_render(sub):
-    p = sub.add_parser(
-        "render", help="animate skills of a run file, or replay a navigation trial",
+    _stage(sub, "render", [
+        Option("file", metavar="FILE", role="in", spec=True,
+               help="a run file (RUN.h5 or RUN.h5:EVALS) or a navigation trial file"),
+        OUT(help="the animation to write (.gif or .mp4)"),
+        Option("--index", type=_nonnegative_int, nargs="+", metavar="I",
+               help="archive indices of the skills to draw (default: see --count)"),
+        Option("--count", type=_positive_int, help="how many skills: the best, then the farthest apart (default 4)"),
+        Option("--camera", choices=["follow", "fixed"], help="follow the base (default) or a fixed top view"),
+        Option("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)"),
+        Option("--fps", type=_positive_int, help="frames per second (default 20)"),
+        DAMAGE(default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate"),
+        WORLD(help="as in navigate"),
+        Option("--repertoire", metavar="RUN.h5[:EVALS]", role="in", spec=True,
+               help="with a trial file: the repertoire it ran with, to draw the GP's predictions"),
+        NO_PROGRESS,
+        CONFIG,
+    ], cmd_render,
+        help="animate skills of a run file, or replay a navigation trial",
         description=(
             "RUN.h5[:EVALS]: replay chosen skills in pybullet (CPU renderer, no display) as a GIF, or MP4 "
             "where imageio-ffmpeg is installed; by default the best skill and the skills farthest apart "
             "in descriptor space, side by side. TRIAL.h5: a top view of the trial, one frame per action "
             "(maze, executed path, measured pose, contacts, goal; with --repertoire also the GP's "
             "prediction for each action)."))
-    p.add_argument("file", metavar="FILE", help="a run file (RUN.h5 or RUN.h5:EVALS) or a navigation trial file")
-    p.add_argument("--out", required=True, help="the animation to write (.gif or .mp4)")
-    p.add_argument("--index", type=_nonnegative_int, nargs="+", metavar="I",
-                   help="archive indices of the skills to draw (default: see --count)")
-    p.add_argument("--count", type=_positive_int, help="how many skills: the best, then the farthest apart (default 4)")
-    p.add_argument("--camera", choices=["follow", "fixed"], help="follow the base (default) or a fixed top view")
-    p.add_argument("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)")
-    p.add_argument("--fps", type=_positive_int, help="frames per second (default 20)")
-    p.add_argument("--damage", default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate")
-    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim", help="as in navigate")
-    p.add_argument("--repertoire", metavar="RUN.h5[:EVALS]",
-                   help="with a trial file: the repertoire it ran with, to draw the GP's predictions")
-    p.add_argument("--no-progress", action="store_true")
-    _add_config_options(p)
-    p.set_defaults(func=cmd_render, files=lambda args: (
-        [("FILE", _spec_file(args.file)), ("--repertoire", _spec_file(args.repertoire)), *_config_inputs(args)],
-        [("--out", args.out)]))
 
 
 # --- reference --------------------------------------------------------------------
@@ -628,31 +619,30 @@ def cmd_reference(args):
 
 
 def _add_reference(sub):
-    p = sub.add_parser(
-        "reference", help="copy a finished run's tables and figures, with their provenance",
+    _stage(sub, "reference", [
+        Option("--results", default="results", help="the pipeline's results folder (default results)"),
+        # a folder, not a file to write: dest is not `out`, and its role is "folder"
+        Option("--out", dest="folder", default="results/reference", role="folder",
+               help="the reference folder (default results/reference)"),
+        Option("--config", action="append", default=[], metavar="FILE", role="in",
+               help="a configuration file the run used (repeat for --configfile overlays)"),
+        Option("--benchmarks", default="benchmarks", role="in",
+               help="Snakemake's benchmark folder (default benchmarks)"),
+        Option("--command-line", metavar="TEXT", help="the command that made the results, as run"),
+        Option("--wall-time", type=_seconds, metavar="SECONDS", help="its wall time"),
+        Option("--commit", default="HEAD", metavar="REV",
+               help="the commit the run was made at, if later commits came since (default HEAD); "
+                    "pipeline files changed between it and HEAD are named"),
+        Option("--readme", metavar="FILE", role="in",
+               help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
+                    "and '<!-- end reference table -->' (checked before anything is written)"),
+    ], cmd_reference,
+        help="copy a finished run's tables and figures, with their provenance",
         description=(
             "Copy RESULTS' tables and figures (*.csv, *.md, figures/*.png; never HDF5) into OUT, "
             "with the configuration files, the time of every Snakemake job (BENCHMARKS/**/*.tsv) "
             "and PROVENANCE.md (commit, uncommitted changes, machine, command). OUT is replaced "
             "as a whole: it must be empty, absent, or an earlier reference."))
-    p.add_argument("--results", default="results", help="the pipeline's results folder (default results)")
-    # dest is not `out`: main() checks --out as a file to write, this one is a folder
-    p.add_argument("--out", dest="folder", default="results/reference",
-                   help="the reference folder (default results/reference)")
-    p.add_argument("--config", action="append", default=[], metavar="FILE",
-                   help="a configuration file the run used (repeat for --configfile overlays)")
-    p.add_argument("--benchmarks", default="benchmarks", help="Snakemake's benchmark folder (default benchmarks)")
-    p.add_argument("--command-line", metavar="TEXT", help="the command that made the results, as run")
-    p.add_argument("--wall-time", type=_seconds, metavar="SECONDS", help="its wall time")
-    p.add_argument("--commit", default="HEAD", metavar="REV",
-                   help="the commit the run was made at, if later commits came since (default HEAD); "
-                        "pipeline files changed between it and HEAD are named")
-    p.add_argument("--readme", metavar="FILE",
-                   help="also copy the new tables into FILE's blocks between '<!-- reference table: NAME.md -->' "
-                        "and '<!-- end reference table -->' (checked before anything is written)")
-    p.set_defaults(func=cmd_reference, files=lambda args: (
-        [*_each("--config", args.config), ("--readme", args.readme), ("--benchmarks", args.benchmarks)],
-        [], [("--out", args.folder)]))
 
 
 # --- bench ------------------------------------------------------------------------
@@ -674,14 +664,14 @@ def cmd_bench(args):
 
 
 def _add_bench(sub):
-    p = sub.add_parser("bench", help="measure a speed against its ceiling",
-                       description=(
-                           "sim: evaluations/s vs time inside stepSimulation; archive: insertions/s; "
-                           "imagine: imagined evaluations/s vs a bare batched matmul loop; "
-                           "plan: MCTS seconds per real action at the paper's settings."))
-    p.add_argument("what", choices=BENCHES)
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.set_defaults(func=cmd_bench)
+    _stage(sub, "bench", [
+        Option("what", choices=BENCHES),
+        Option("--json", action="store_true", help="print one JSON object on stdout"),
+    ], cmd_bench, help="measure a speed against its ceiling",
+        description=(
+            "sim: evaluations/s vs time inside stepSimulation; archive: insertions/s; "
+            "imagine: imagined evaluations/s vs a bare batched matmul loop; "
+            "plan: MCTS seconds per real action at the paper's settings."))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -704,25 +694,38 @@ def build_parser() -> argparse.ArgumentParser:
 _SUBCOMMANDS = [_add_discover, _add_transfer, _add_model_check, _add_navigate, _add_aggregate, _add_plot, _add_inspect, _add_render, _add_reference, _add_bench]
 
 
-def main(argv=None):
+def _check_files(args) -> None:
+    """Before any compute: every output named writable (first: the names beside it are
+    derived from it), and no output an input or another output."""
+    outputs = _named(args, "out")
+    for what, path in outputs:
+        check_output(path, what)
+    more_in, derived = args.extra_files(args) if getattr(args, "extra_files", None) else ([], [])
+    check_distinct(_named(args, "in") + more_in, outputs + derived, _named(args, "folder"))
+
+
+def main(argv=None) -> int:
+    """Run ``daqd ARGV``.
+
+    Returns:
+        0 when the command succeeded; 2 when it was refused: a :class:`DaqdError`
+        (bad input) or an ``OSError`` naming a file, reported in one line on stderr.
+        Argument errors exit 2 through argparse's ``SystemExit``. Any other exception
+        propagates with its traceback (Python exits 1): it is a bug in daqd, not the
+        input's fault. ``--debug`` or ``DAQD_DEBUG=1`` shows the traceback of a
+        refusal too.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if getattr(args, "threads", "absent") is None:
         args.threads = getattr(args, "workers", 1)
-    from daqd.config import ConfigError
-    from daqd.h5 import FormatError
-
     debug = args.debug or os.environ.get("DAQD_DEBUG", "") not in ("", "0")
     try:
-        for flag in ("out", "model_out"):
-            if getattr(args, flag, None) is not None:
-                check_output(args.out if flag == "out" else args.model_out, "--" + flag.replace("_", "-"))
-        if hasattr(args, "files"):
-            check_distinct(*args.files(args))
+        _check_files(args)
         args.func(args)
-    except (ConfigError, FormatError, OSError, ValueError, KeyError, RuntimeError, TypeError) as e:
-        if debug:
+    except (DaqdError, OSError) as e:
+        if debug or (isinstance(e, OSError) and not isinstance(e, DaqdError) and e.filename is None):
             raise
         print(f"daqd {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
@@ -730,11 +733,9 @@ def main(argv=None):
 
 
 def _one_line(e: BaseException) -> str:
-    """An error as one line: a multi-line message (a worker's traceback) keeps its
-    first and last lines; --debug shows everything."""
-    if isinstance(e, KeyError):
-        text = f"missing {e.args[0]!r}" if e.args else "missing key"
-    elif isinstance(e, OSError) and e.filename is not None:
+    """An error as one line: a multi-line message keeps its first and last lines;
+    --debug shows everything."""
+    if isinstance(e, OSError) and e.filename is not None:
         text = f"{e.filename}: {e.strerror or e}"
     else:
         text = str(e) or type(e).__name__

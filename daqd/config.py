@@ -16,10 +16,12 @@ import types
 import typing
 from typing import Any, TypeVar
 
+from daqd.errors import DaqdError
+
 C = TypeVar("C")
 
 
-class ConfigError(ValueError):
+class ConfigError(DaqdError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from daqd import h5
 from daqd.algorithms import ALGORITHMS, get_algorithm, typed_sections
 from daqd.checkpoint import Checkpoint, remove_stale_temporaries
-from daqd.config import canonical_json
+from daqd.config import ConfigError, canonical_json
 from daqd.qd.discovery import CURVE_COLUMNS, METRIC_COLUMNS, Discovery, archive_arrays
 from daqd.qd.emitters import SOURCES
 from daqd.tasks import get_task
@@ -129,7 +129,7 @@ def discover(
     spec = get_algorithm(algo)
     if model_out is not None and not spec.writes_model:
         writers = [a.name for a in ALGORITHMS.values() if a.writes_model]
-        raise ValueError(f"--model-out is only meaningful for --algo {' or '.join(writers)} (the dynamics model)")
+        raise ConfigError(f"--model-out is only meaningful for --algo {' or '.join(writers)} (the dynamics model)")
     out = Path(out)
     typed = stage.typed(task, algo)
     config = resolved_config(task, algo, budget, seed, snapshots, typed)

@@ -22,6 +22,7 @@ says how many of its rows are committed, and their digests.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ import h5py
 import numpy as np
 
 from daqd import __version__, atomic
+from daqd.errors import DaqdError
 
 FORMAT_VERSIONS = {
     # 2: random streams spawned from SeedSequence(seed); /predictions; metrics column `source`
@@ -59,7 +61,7 @@ OLDER_VERSIONS = {
 }
 
 
-class FormatError(ValueError):
+class FormatError(DaqdError, ValueError):
     """A file is not HDF5, not a daqd file, or of another format or version."""
 
 
@@ -288,7 +290,7 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
     """Open ``path`` read-only after checking it is a daqd file of ``expected`` format."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file")
+        raise FileNotFoundError(errno.ENOENT, "no such file", str(path))
     try:
         f = h5py.File(path, "r")
     except OSError as e:

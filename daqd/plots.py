@@ -15,6 +15,7 @@ import pandas as pd  # noqa: E402
 from daqd import atomic  # noqa: E402
 from daqd.aggregate import REPERTOIRE_LABELS, scenarios  # noqa: E402
 from daqd.algorithms import ALGORITHMS  # noqa: E402
+from daqd.errors import InputError  # noqa: E402
 
 LABELS = {name: a.label for name, a in ALGORITHMS.items()}
 COLOURS = {name: a.colour for name, a in ALGORITHMS.items()}
@@ -29,7 +30,7 @@ def check_figure_path(out) -> Path:
     out = Path(out)
     formats = FigureCanvasAgg.get_supported_filetypes()
     if out.suffix.lower().lstrip(".") not in formats:
-        raise ValueError(f"{out}: unknown figure format {out.suffix!r}; use .png (or one of "
+        raise InputError(f"{out}: unknown figure format {out.suffix!r}; use .png (or one of "
                          f"{', '.join('.' + f for f in sorted(formats))})")
     return out
 
@@ -52,10 +53,10 @@ def read_table(csv, columns, made_by: str) -> pd.DataFrame:
     try:
         df = pd.read_csv(csv)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
-        raise ValueError(f"{csv}: not a CSV table ({e})") from None
+        raise InputError(f"{csv}: not a CSV table ({e})") from None
     missing = [c for c in columns if c not in df.columns]
     if missing:
-        raise ValueError(f"{csv}: lacks columns {missing}; expected the output of `{made_by}`")
+        raise InputError(f"{csv}: lacks columns {missing}; expected the output of `{made_by}`")
     return df
 
 
@@ -213,7 +214,7 @@ def _prediction_records(run_path):
 
     content = h5.read_file(run_path, "daqd.run")
     if "predictions" not in content.data:
-        raise ValueError(f"{run_path}: {content.attrs['algo']} run without prediction records (not model-based)")
+        raise InputError(f"{run_path}: {content.attrs['algo']} run without prediction records (not model-based)")
     return content
 
 

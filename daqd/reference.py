@@ -21,6 +21,7 @@ from pathlib import Path
 import pandas as pd
 
 from daqd import atomic
+from daqd.errors import InputError
 
 #: what a reference holds, relative to the results folder
 PATTERNS = ("*.csv", "*.md", "figures/*.png")
@@ -59,7 +60,7 @@ def commit(repo: Path, rev: str = "HEAD") -> dict:
     head = _git(repo, "rev-parse", "--verify", f"{rev}^{{commit}}")
     if head is None:
         if rev != "HEAD" and _git(repo, "rev-parse", "HEAD") is not None:
-            raise ValueError(f"--commit {rev}: not a commit of {repo}")
+            raise InputError(f"--commit {rev}: not a commit of {repo}")
         return {"commit": None, "subject": None, "dirty": [], "changed_since": []}
     status = _git(repo, "status", "--porcelain", "--untracked-files=no") or ""
     dirty = [line[3:] for line in status.splitlines() if not line[3:].startswith("results/")]
@@ -87,7 +88,7 @@ def job_times(benchmarks: Path) -> pd.DataFrame:
     for path in sorted(Path(benchmarks).rglob("*.tsv")):
         table = pd.read_csv(path, sep="\t")
         if "s" not in table.columns or table.empty:
-            raise ValueError(f"{path}: not a Snakemake benchmark file (no 's' column)")
+            raise InputError(f"{path}: not a Snakemake benchmark file (no 's' column)")
         rows.append({"job": path.relative_to(benchmarks).with_suffix("").as_posix(), "seconds": float(table["s"].iloc[-1])})
     return pd.DataFrame(rows, columns=["job", "seconds"])
 
@@ -100,16 +101,16 @@ def write_reference(results, out, configs=(), benchmarks=None, repo=".", command
     written, relative to ``out``."""
     results, out, repo = Path(results), Path(out), Path(repo)
     if out.resolve() in (results.resolve(), *results.resolve().parents):
-        raise ValueError(f"--out {out} would hold the results folder {results}: give a folder inside it or elsewhere")
+        raise InputError(f"--out {out} would hold the results folder {results}: give a folder inside it or elsewhere")
     files = artefacts(results, out)
     if not files:
-        raise ValueError(f"{results} holds no tables or figures ({', '.join(PATTERNS)}): run the pipeline first")
+        raise InputError(f"{results} holds no tables or figures ({', '.join(PATTERNS)}): run the pipeline first")
     configs = [Path(c) for c in configs]
     for c in configs:
         if not c.is_file():
-            raise ValueError(f"config file {c} does not exist")
+            raise InputError(f"config file {c} does not exist")
     if out.exists() and any(out.iterdir()) and not (out / PROVENANCE).is_file():
-        raise ValueError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
+        raise InputError(f"{out} is not empty and holds no {PROVENANCE}: not a reference folder, left as it is")
     if readme is not None:
         held = {f.as_posix() for f in files}
         read_quoting(readme, held.__contains__, results)
@@ -182,7 +183,7 @@ def quoted_tables(text: str) -> list[str]:
     without its end is an error."""
     names = [m.group("name") for m in BLOCK.finditer(text)]
     if len(names) != len(OPENER.findall(text)):
-        raise ValueError("a '<!-- reference table: NAME.md -->' marker has no '<!-- end reference table -->' after it")
+        raise InputError("a '<!-- reference table: NAME.md -->' marker has no '<!-- end reference table -->' after it")
     return names
 
 
@@ -198,7 +199,7 @@ def read_quoting(readme, holds, where) -> tuple[str, list[str]]:
     names = quoted_tables(text)
     missing = [n for n in names if not holds(n)]
     if missing:
-        raise ValueError(f"{readme} quotes {', '.join(missing)}, which {where} does not hold")
+        raise InputError(f"{readme} quotes {', '.join(missing)}, which {where} does not hold")
     return text, names
 
 

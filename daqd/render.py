@@ -24,6 +24,7 @@ import numpy as np
 
 from daqd import atomic
 from daqd.config import ConfigError, check_bounds, param
+from daqd.errors import InputError
 
 #: robot colours (RGBA): a red body the eye (and the tests) can find, dark legs
 BODY_RGBA = (0.85, 0.15, 0.1, 1.0)
@@ -62,7 +63,7 @@ def pick_skills(descriptors, fitness, count: int) -> np.ndarray:
     d = np.asarray(descriptors, dtype=np.float64)
     f = np.asarray(fitness, dtype=np.float64)
     if len(d) == 0:
-        raise ValueError("the repertoire is empty: no skill to render")
+        raise InputError("the repertoire is empty: no skill to render")
     count = min(int(count), len(d))
     chosen = [int(np.argmax(f))]
     nearest = np.linalg.norm(d - d[chosen[0]], axis=1)
@@ -274,7 +275,7 @@ FORMATS = (".gif", ".mp4")
 def check_animation_path(out) -> Path:
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
-        raise ValueError(f"{out}: unknown animation format {out.suffix!r}; use one of {', '.join(FORMATS)}")
+        raise InputError(f"{out}: unknown animation format {out.suffix!r}; use one of {', '.join(FORMATS)}")
     return out
 
 
@@ -299,7 +300,7 @@ def write_animation(frames: np.ndarray, out, fps: float) -> Path:
             try:
                 import imageio_ffmpeg
             except ImportError:
-                raise ValueError(f"{out}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
+                raise InputError(f"{out}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
                                  "or write a .gif") from None
             h, w = frames.shape[1:3]
             # H.264 wants even sizes
@@ -335,7 +336,7 @@ def _gp_predictions(trial, repertoire) -> np.ndarray:
     gp = RepertoireGP.from_config(repertoire.descriptors, outcome_to_prior(repertoire.outcome), config.gp)
     measured, skills, outcomes = trial.data["measured_poses"], trial.data["skills"], trial.data["outcomes"]
     if len(repertoire.genotypes) <= (skills.max() if len(skills) else -1):
-        raise ValueError(f"{repertoire.path}: {len(repertoire.genotypes)} skills, but the trial chose skill "
+        raise InputError(f"{repertoire.path}: {len(repertoire.genotypes)} skills, but the trial chose skill "
                          f"{int(skills.max())}: not the repertoire of this trial")
     out = np.empty((len(skills), 3))
     for k, (skill, seen) in enumerate(zip(skills, outcomes)):
@@ -433,14 +434,14 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
     fmt = header.format
     if fmt == "daqd.navigation_trial":
         if indices is not None or damage is not None or world != "sim":
-            raise ValueError(f"{file_path} is a navigation trial: --index, --damage and --world apply to run files")
+            raise InputError(f"{file_path} is a navigation trial: --index, --damage and --world apply to run files")
         frames = navigation_frames(file_path, repertoire)
         write_animation(frames, out, fps=4)
         return {"kind": "navigation", "frames": len(frames)}
     if fmt != "daqd.run":
         raise h5.FormatError(f"{file_path}: a {fmt} file; daqd render draws run files and navigation trials")
     if repertoire is not None:
-        raise ValueError("--repertoire goes with a navigation trial file, not with a run file")
+        raise InputError("--repertoire goes with a navigation trial file, not with a run file")
     run = h5.read_run(path)
     sim_config = from_dict(SimConfig, header.config.get("sim") or {}, "sim")
     legs = parse_damage(damage)
@@ -448,7 +449,7 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
         indices = pick_skills(run.descriptors, run.fitness, config.count)
     bad = [i for i in indices if not 0 <= i < len(run.genotypes)]
     if bad:
-        raise ValueError(f"{path}: skill indices {bad} out of range: the repertoire has {len(run.genotypes)} skills")
+        raise InputError(f"{path}: skill indices {bad} out of range: the repertoire has {len(run.genotypes)} skills")
     animations = []
     for i in tqdm(indices, desc="render", unit="skill", disable=not progress, leave=False):
         skill = Skill(int(i), run.genotypes[i], run.descriptors[i], float(run.fitness[i]), run.task,

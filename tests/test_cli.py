@@ -151,13 +151,11 @@ def test_random_run_never_imports_torch(tmp_path):
 
 
 def test_config_file_and_json_merge_key_by_key(tmp_path):
-    import argparse
-
-    from daqd.cli import _stage_config
+    from daqd.stage_config import stage_config
 
     f = tmp_path / "stage.yaml"
     f.write_text("archive: {eps: 0.2, l: 0.03}\ndiscovery: {batch_size: 50}\n")
-    merged = _stage_config(argparse.Namespace(config=str(f), config_json='{"archive": {"k": 3}}'))
+    merged = stage_config(str(f), '{"archive": {"k": 3}}')
     assert merged == {"archive": {"eps": 0.2, "l": 0.03, "k": 3}, "discovery": {"batch_size": 50}}
 
 
@@ -265,10 +263,81 @@ def test_a_version_2_run_file_is_refused_naming_the_file_and_the_version(tmp_pat
 
 def test_multi_line_errors_are_folded():
     from daqd.cli import _one_line
+    from daqd.errors import DaqdError
 
-    text = _one_line(RuntimeError("simulator worker 0 raised:\nTraceback (most recent call last):\n  x\nValueError: bad"))
-    assert "\n" not in text and text.startswith("simulator worker 0 raised:") and "ValueError: bad" in text
-    assert _one_line(KeyError("archive")) == "missing 'archive'"
+    text = _one_line(DaqdError("three problems:\n  a\n  b\nthe last one"))
+    assert "\n" not in text and text.startswith("three problems:") and "the last one" in text
+    assert _one_line(FileNotFoundError(2, "no such file", "/x/run.h5")) == "/x/run.h5: no such file"
+
+
+# -- a refusal is one line and exit 2; a bug keeps its traceback -----------------------------
+
+
+def _failing(monkeypatch, error):
+    import daqd.inspect
+
+    def describe(path):
+        raise error
+
+    monkeypatch.setattr(daqd.inspect, "describe", describe)
+
+
+@pytest.mark.parametrize("error", [KeyError("archive"), TypeError("bad operand"), RuntimeError("worker died"),
+                                   ValueError("an internal check"), OSError(5, "Input/output error")])
+def test_an_error_that_is_no_refusal_is_a_bug_and_keeps_its_traceback(tmp_path, capsys, monkeypatch, error):
+    _failing(monkeypatch, error)
+    with pytest.raises(type(error)):
+        main(["inspect", str(tmp_path / "any.h5")])
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("error, named", [
+    ("config", "archive.l must be"), ("format", "not a daqd file"), ("input", "lacks columns"),
+    ("os", "/data/run.h5: Permission denied"),
+])
+def test_refusals_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch, error, named):
+    from daqd.aggregate import InputError as AggregateInputError
+    from daqd.config import ConfigError
+    from daqd.errors import DaqdError, InputError
+    from daqd.h5 import FormatError
+
+    assert AggregateInputError is InputError  # importable where it was
+    made = {"config": ConfigError("archive.l must be > 0"), "format": FormatError("r.h5: not a daqd file"),
+            "input": InputError("t.csv: lacks columns ['x']"), "os": PermissionError(13, "Permission denied", "/data/run.h5")}
+    assert isinstance(made[error], (DaqdError, OSError))
+    _failing(monkeypatch, made[error])
+    assert main(["inspect", str(tmp_path / "any.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("daqd inspect: error: ") and named in err and len(err.strip().splitlines()) == 1, err
+    _failing(monkeypatch, made[error])
+    with pytest.raises(type(made[error])):
+        main(["--debug", "inspect", str(tmp_path / "any.h5")])
+
+
+def test_every_user_facing_error_class_is_a_daqd_error_and_still_a_value_error():
+    from daqd.aggregate import InputError
+    from daqd.checkpoint import CheckpointError
+    from daqd.config import ConfigError
+    from daqd.errors import DaqdError
+    from daqd.h5 import FormatError
+    from daqd.navigation.maze import MazeError
+
+    for cls in (ConfigError, FormatError, CheckpointError, MazeError, InputError):
+        assert issubclass(cls, DaqdError) and issubclass(cls, ValueError), cls
+
+
+def test_exit_codes_of_the_command(tmp_path):
+    # a missing budget is bad input (2, one line); a bug exits 1 with its traceback
+    missing = subprocess.run(DAQD + ["discover", "--algo", "qd", "--out", str(tmp_path / "r.h5"), "--no-progress"],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2, missing.stderr
+    assert missing.stderr.strip() == "daqd discover: error: give --budget N or --budget-from TRANSFER.h5"
+    bug = ("import sys, daqd.inspect; from daqd.cli import main\n"
+           "def describe(path): return {}['archive']\n"
+           "daqd.inspect.describe = describe\n"
+           f"sys.exit(main(['inspect', {str(tmp_path / 'x.h5')!r}]))\n")
+    done = subprocess.run([sys.executable, "-c", bug], capture_output=True, text=True)
+    assert done.returncode == 1 and "Traceback" in done.stderr and "KeyError: 'archive'" in done.stderr, done.stderr
 
 
 @pytest.mark.slow

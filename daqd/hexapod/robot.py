@@ -15,6 +15,8 @@ import math
 import os
 from dataclasses import dataclass
 
+from daqd.config import ConfigError
+
 N_LEGS = 6
 JOINTS_PER_LEG = 3
 
@@ -123,7 +125,7 @@ def _check_legs(removed_legs) -> tuple[int, ...]:
     legs = tuple(sorted(set(int(i) for i in removed_legs)))
     bad = [i for i in legs if not 0 <= i < N_LEGS]
     if bad:
-        raise ValueError(f"removed_legs must be leg indices in 0..{N_LEGS - 1}, got {bad}")
+        raise ConfigError(f"removed_legs must be leg indices in 0..{N_LEGS - 1}, got {bad}")
     return legs
 
 

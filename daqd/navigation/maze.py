@@ -53,6 +53,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from daqd.errors import DaqdError
+
 ROBOT_RADIUS = 0.125
 #: RTE inflates the robot by 1.5 for its A* edges
 ASTAR_INFLATION = 1.5
@@ -62,7 +64,7 @@ START_HEADINGS = {">": 0.0, "^": 90.0, "<": 180.0, "v": -90.0}
 HEADER_KEYS = ("name", "cell", "heading", "obstacle_radius")
 
 
-class MazeError(ValueError):
+class MazeError(DaqdError, ValueError):
     """A map file or map text is malformed."""
 
 

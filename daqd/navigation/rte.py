@@ -31,6 +31,7 @@ from typing import Any, Callable, Literal
 import numpy as np
 
 from daqd.config import ConfigError, check_bounds, from_dict, param, require
+from daqd.errors import InputError
 from daqd.hexapod.sim import REALITY_GAP, Perturbation, SimConfig
 from daqd.navigation.gp import GPConfig, RepertoireGP, outcome_to_prior, relative_outcome
 from daqd.navigation.maze import ROBOT_RADIUS, load_maze
@@ -131,9 +132,9 @@ def _repertoire_arrays(repertoire):
         genotypes, descriptors, outcome = repertoire.genotypes, repertoire.descriptors, repertoire.outcome
     g, d, o = (np.asarray(a, dtype=np.float64) for a in (genotypes, descriptors, outcome))
     if g.ndim != 2 or len(g) == 0:
-        raise ValueError(f"the repertoire is empty or malformed: genotypes {g.shape}")
+        raise InputError(f"the repertoire is empty or malformed: genotypes {g.shape}")
     if d.shape[0] != len(g) or o.shape != (len(g), 3):
-        raise ValueError(f"repertoire arrays disagree: genotypes {g.shape}, descriptors {d.shape}, outcome {o.shape} (want (M, 3))")
+        raise InputError(f"repertoire arrays disagree: genotypes {g.shape}, descriptors {d.shape}, outcome {o.shape} (want (M, 3))")
     return g, d, o
 
 

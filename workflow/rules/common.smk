@@ -181,11 +181,12 @@ def sources(*parts):
 
 
 # What each stage runs. The shared core: version (written into every file), the typed
-# config machinery and the HDF5 layer. Not listed on purpose (UNTRACKED_SOURCES): cli.py
+# config machinery (with the errors it raises, and stage_config.py: what a stage's
+# --config and --config-json merge to, and the discovery budget) and the HDF5 layer. Not listed on purpose (UNTRACKED_SOURCES): cli.py
 # only parses arguments, and listing it would rerun every stage for a change to one
 # subcommand (after changing what a stage's options mean, use `-R <rule>`); inspect.py
 # and benchmarks/ are not run by any rule.
-CORE = ("__init__.py", "config.py", "h5.py", "rng.py", "atomic.py")
+CORE = ("__init__.py", "config.py", "errors.py", "stage_config.py", "h5.py", "rng.py", "atomic.py")
 SIMULATION = ("hexapod", "tasks.py", "trajectory.py")
 # the loop and the registry; models/config.py holds the model sections the registry knows
 LOOP = ("qd", "experiment.py", "checkpoint.py", "algorithms.py", "models/__init__.py", "models/config.py")

@@ -28,6 +28,27 @@ PAPER_TABLE1 = {
     "DA-QD (20-shot)": (20, 0.33, 0.11, None),
     "DA-QD (0-shot)": (1, 0.16, None, None),
 }
+#: the key a transfer file's summary stores its few-shot row under, whatever the count
+#: (``daqd.transfer``): files keep what they were written with, and Table I names the
+#: row after the count the transfers record (:func:`few_shot_label`)
+STORED_FEW_SHOT = "DA-QD (20-shot)"
+
+
+def few_shot_label(n: int) -> str:
+    """Table I's few-shot row for ``n`` skills, as the paper names its 20: "DA-QD (n-shot)"."""
+    return f"DA-QD ({int(n)}-shot)"
+
+
+def table1_rows(few_shot: int | None = None) -> list[str]:
+    """Table I's rows in the paper's order, the few-shot row named after ``few_shot``
+    (None: as a transfer file stores it, the paper's "20-shot")."""
+    label = STORED_FEW_SHOT if few_shot is None else few_shot_label(few_shot)
+    return [label if row == STORED_FEW_SHOT else row for row in TABLE1_ROWS]
+
+
+def _paper_row(algorithm: str) -> tuple:
+    """The paper's values for a row of ours; our few-shot row, of any count, against its 20-shot."""
+    return PAPER_TABLE1.get(algorithm, PAPER_TABLE1[STORED_FEW_SHOT])
 
 #: what each table's writer writes beside its CSV: a suffix replacing the CSV's, or one
 #: appended to its stem
@@ -166,16 +187,36 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
     check_same_config([(p, headers[f, p].config) for f, p in roles], "table1")
 
 
+def few_shot_count(transfers) -> int | None:
+    """The number of lowest-disagreement skills the transfers evaluated few-shot (their
+    config's ``few_shot``), or None when they do not record it.
+
+    Raises:
+        InputError: the transfers were run with different counts (naming two of them).
+    """
+    counts = {}
+    for path in transfers:
+        counts.setdefault(h5.read_file(path, "daqd.transfer", datasets=False).config.get("few_shot"), path)
+    if len(counts) > 1:
+        (n, first), (m, other) = list(counts.items())[:2]
+        raise InputError(f"table1 --transfer: {first} evaluated {n} skills few-shot, {other} {m}: "
+                         "one Table I row is of one count (continual.few_shot)")
+    return next(iter(counts), None)
+
+
 def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
     """One row per (line of Table I, seed), with the source file; the inputs are
-    checked first (:func:`check_table1_inputs`)."""
+    checked first (:func:`check_table1_inputs`, :func:`few_shot_count`), and the
+    few-shot row is named after the count (:func:`table1_rows`)."""
     from daqd.transfer import table_rows
 
     check_table1_inputs(transfers, qd_equivalent, qd_upper)
+    few_shot = few_shot_label(n) if (n := few_shot_count(transfers)) is not None else STORED_FEW_SHOT
     records = []
     for path in transfers:
         seed, rows = table_rows(path)
         for algorithm, values in rows.items():
+            algorithm = few_shot if algorithm == STORED_FEW_SHOT else algorithm
             records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
     for algorithm, paths in (("QD (Equivalent)", qd_equivalent), ("QD (Upp. Baseline)", qd_upper)):
         for path in paths:
@@ -189,16 +230,19 @@ def table1(long: pd.DataFrame) -> pd.DataFrame:
     """Medians over seeds in the paper's row order, then n_seeds and quartiles.
 
     Cells the paper leaves as "-" (no mean for 0-shot, no repertoire size for
-    the shot rows) stay empty.
+    the shot rows) stay empty. The few-shot row is the one ``long`` names
+    (:func:`table1_long`: after the transfers' count).
     """
+    fixed = set(TABLE1_ROWS) - {STORED_FEW_SHOT}
+    named = sorted(set(long.algorithm) - fixed)
     rows = []
-    for algorithm in TABLE1_ROWS:
+    for algorithm in [named[0] if r == STORED_FEW_SHOT and len(named) == 1 else r for r in TABLE1_ROWS]:
         group = long[long.algorithm == algorithm]
         row = {"algorithm": algorithm}
         quart = {}
         for col in TABLE1_VALUES:
             values = group[col].dropna().to_numpy()
-            empty = PAPER_TABLE1[algorithm][TABLE1_VALUES.index(col)] is None or len(values) == 0
+            empty = _paper_row(algorithm)[TABLE1_VALUES.index(col)] is None or len(values) == 0
             row[col] = np.nan if empty else float(np.median(values))
             quart[f"{col}_q25"] = np.nan if empty else float(np.percentile(values, 25))
             quart[f"{col}_q75"] = np.nan if empty else float(np.percentile(values, 75))
@@ -227,10 +271,13 @@ def table1_markdown(table: pd.DataFrame) -> str:
     for _, r in table.iterrows():
         cells = [r.algorithm]
         for i, c in enumerate(TABLE1_VALUES):
-            cells += [_cell(r[c], c), _cell(PAPER_TABLE1[r.algorithm][i], c)]
+            cells += [_cell(r[c], c), _cell(_paper_row(r.algorithm)[i], c)]
         lines.append("| " + " | ".join(cells) + f" | {r.n_seeds} |")
     note = ("\nOurs: medians over seeds (quartiles in table1.csv). Paper: medians of 10 replications "
             "(Lim et al. 2022, Table I). Sources: table1_long.csv.\n")
+    other = [a for a in table.algorithm if a not in PAPER_TABLE1]
+    if other:
+        note += f"Paper beside {', '.join(other)}: its {STORED_FEW_SHOT} row.\n"
     return "\n".join(lines) + "\n" + note
 
 

@@ -453,16 +453,18 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
 @pytest.mark.slow
 def test_smoke_table1(smoke):
     df = pd.read_csv(smoke / "results/table1.csv")
-    assert list(df["algorithm"]) == TABLE1_ROWS
+    few_shot = merged_config(SMOKE)["continual"]["few_shot"]
+    # the few-shot row named after the smoke preset's count, not the paper's 20
+    assert list(df["algorithm"]) == [r.replace("20-shot", f"{few_shot}-shot") for r in TABLE1_ROWS]
     assert list(df.columns[:6]) == ["algorithm", *TABLE1_VALUES, "n_seeds"]
     for v in TABLE1_VALUES:
         assert f"{v}_q25" in df.columns and f"{v}_q75" in df.columns
     assert (df["n_seeds"] == 1).all()
     rows = df.set_index("algorithm")
-    assert rows.loc["DA-QD (20-shot)", "evaluations"] == merged_config(SMOKE)["continual"]["few_shot"]
+    assert rows.loc[f"DA-QD ({few_shot}-shot)", "evaluations"] == few_shot
     assert rows.loc["DA-QD (0-shot)", "evaluations"] == 1
     assert pd.isna(rows.loc["DA-QD (0-shot)", "mean_return"])
-    assert pd.isna(rows.loc["DA-QD (20-shot)", "repertoire_size"])
+    assert pd.isna(rows.loc[f"DA-QD ({few_shot}-shot)", "repertoire_size"])
     assert rows.loc["QD (Upp. Baseline)", "evaluations"] >= merged_config(SMOKE)["continual"]["qd_upper"]
     assert (smoke / "results/table1.md").stat().st_size > 0
 

@@ -252,7 +252,7 @@ WORLD = Option("--world", choices=["sim", "reality-gap"], default="sim",
                help="the discovery simulator, or one with perturbed physics standing in for the real robot")
 
 
-def WORKERS(workers_help: str) -> tuple[Option, Option]:
+def _worker_options(workers_help: str) -> tuple[Option, Option]:
     """--workers (simulator processes) and --threads (torch threads), both bounded by the cores."""
     return (Option("--workers", type=_workers, default=1, help=workers_help),
             Option("--threads", type=_thread_count, default=None,
@@ -333,7 +333,7 @@ def _add_discover(sub):
                help="use the imagined archive size stored in a transfer file as the budget (QD (Equivalent)); "
                     "the run file records that transfer (attribute budget_from), which Table I checks"),
         SEED,
-        WORKERS("simulator processes, at most the cores available (default 1)"),
+        _worker_options("simulator processes, at most the cores available (default 1)"),
         OUT(help="run file to write (HDF5, format daqd.run)"),
         Option("--snapshots", type=_int_list, default=[], metavar="N,N,...",
                help="also store the archive after exactly these many real evaluations, e.g. 5000,50000; "
@@ -376,7 +376,7 @@ def _add_transfer(sub):
                help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)"),
         Option("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)"),
         SEED,
-        WORKERS("simulator processes for the real evaluations"),
+        _worker_options("simulator processes for the real evaluations"),
         OUT(help="transfer file to write (daqd.transfer)"),
         NO_PROGRESS,
         CONFIG,
@@ -406,7 +406,7 @@ def _add_model_check(sub):
         Option("--model", required=True, role="in", help="the run's dynamics-model file (daqd.dynamics_model)"),
         Option("--run", required=True, role="in", help="the DA-QD run file the model was learnt in (daqd.run)"),
         Option("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)"),
-        WORKERS("simulator processes"),
+        _worker_options("simulator processes"),
         OUT(help="CSV to write"),
     ], cmd_model_check,
         help="a dynamics model on skills it did not choose: error, amplification, equivariance",
@@ -725,7 +725,7 @@ def main(argv=None) -> int:
         _check_files(args)
         args.func(args)
     except (DaqdError, OSError) as e:
-        if debug or (isinstance(e, OSError) and not isinstance(e, DaqdError) and e.filename is None):
+        if debug or (not isinstance(e, DaqdError) and e.filename is None):  # an OSError of no file: a bug
             raise
         print(f"daqd {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2

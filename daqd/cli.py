@@ -466,7 +466,8 @@ TABLES = {
     "sample-efficiency-ratio": ("write_sample_efficiency_ratio",
                                 "for each M-QD/DA-QD run: real evaluations QD (same seed) needs to match it, "
                                 "/ its budget (also writes .md)",
-                                [_inputs("--runs", "RUN.h5", help="the model-based runs and the QD runs of the same seeds")]),
+                                [_inputs("--runs", "RUN.h5",
+                                         help="the model-based runs and the QD runs of the same seeds")]),
     "navigation": ("write_navigation", "one row per navigation trial (also writes .md: Fig. 5 as a table)",
                    [_inputs("--trials", "TRIAL.h5")]),
 }

@@ -67,6 +67,9 @@ STAGES = {
 }
 #: modules never followed: the dispatcher and this module (see above)
 NOT_STAGE_CODE = ("daqd.cli", "daqd.stages")
+#: what the CLI runs for every stage before the stage's own code: the stage config merged
+#: from --config and --config-json, and the budget (a stage's code in all but name)
+CLI_PARTS = ("daqd.stage_config",)
 
 
 class StagesError(ValueError):
@@ -370,7 +373,7 @@ def stage_sources(stage: str, algorithm: str | None = None, root=None) -> tuple[
     for entry in spec.entries:
         if _module_file(base, entry) is None:
             raise StagesError(f"stage {stage!r}: entry module {entry} not found in {base}")
-    return tuple(sorted(_closure(base, spec.entries, () if algorithm is None else (algorithm,))))
+    return tuple(sorted(_closure(base, spec.entries + CLI_PARTS, () if algorithm is None else (algorithm,))))
 
 
 @functools.lru_cache(maxsize=None)

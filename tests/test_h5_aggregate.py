@@ -372,7 +372,7 @@ def _transfer(path, seed, imagined=300):
 def _table1_files(tmp_path, case):
     """(transfers, QD (Equivalent) runs, QD (Upp. Baseline) runs) for two seeds: QD
     (Equivalent) with its budget from its transfer, except where ``case`` breaks it."""
-    from daqd.transfer import budget_source
+    from daqd.stage_config import budget_source
 
     transfers = [_transfer(tmp_path / f"t{s}.h5", s, imagined=300 + 100 * s) for s in range(2)]
     equiv, upper = [], []

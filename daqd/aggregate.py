@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from daqd import atomic, h5
+from daqd.repertoires import REPERTOIRES, WORLDS, order
 
 TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
 TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
@@ -478,15 +479,12 @@ NAVIGATION_COLUMNS = ["repertoire", "damage", "world", "seed", "success", "termi
                       "contacts", "final_distance", "repertoire_size", "source"]
 
 
-#: Fig. 5's repertoires (the workflow's names) and how the paper names them
-REPERTOIRE_LABELS = {"daqd": "DA-QD@B", "qd": "QD@B", "qd_upper": "QD@upper"}
-
-
 def scenarios(df: pd.DataFrame) -> tuple[list[str], list[str], list[str]]:
-    """Fig. 5's order: damages ("none" first), worlds ("sim" first), repertoires."""
+    """Fig. 5's order: damages ("none" first), worlds and repertoires in registry
+    order (daqd.repertoires; a repertoire it lacks has no label and is left out)."""
     damages = sorted(df.damage.astype(str).unique(), key=lambda d: (d != "none", d))
-    worlds = sorted(df.world.unique(), key=lambda w: (w != "sim", w))
-    reps = [r for r in REPERTOIRE_LABELS if r in set(df.repertoire)]
+    worlds = order(df.world.unique(), WORLDS)
+    reps = [r for r in REPERTOIRES if r in set(df.repertoire)]
     return damages, worlds, reps
 
 
@@ -495,7 +493,7 @@ def navigation_markdown(df: pd.DataFrame) -> str:
     over successful trials with every seed's count in brackets ("fail": the trial
     ended without reaching the goal)."""
     damages, worlds, reps = scenarios(df)
-    lines = ["| damage | world | " + " | ".join(REPERTOIRE_LABELS[r] for r in reps) + " |", "|---" * (len(reps) + 2) + "|"]
+    lines = ["| damage | world | " + " | ".join(REPERTOIRES[r].label for r in reps) + " |", "|---" * (len(reps) + 2) + "|"]
     for damage in damages:
         for world in worlds:
             cells = []
@@ -509,7 +507,7 @@ def navigation_markdown(df: pd.DataFrame) -> str:
             legs = "none" if damage == "none" else f"leg{'s' if ',' in damage else ''} {damage} removed"
             lines.append(f"| {legs} | {world} | " + " | ".join(cells) + " |")
     seeds = ", ".join(str(s) for s in sorted(df.seed.unique()))
-    sizes = "; ".join(f"{REPERTOIRE_LABELS[r]} {df[df.repertoire == r].repertoire_size.min()}-"
+    sizes = "; ".join(f"{REPERTOIRES[r].label} {df[df.repertoire == r].repertoire_size.min()}-"
                       f"{df[df.repertoire == r].repertoire_size.max()}" for r in reps)
     note = (f"\nActions to the goal: median over the trials that reached it, then every trial in seed order "
             f"(seeds {seeds}); \"fail (why)\": ended by the action cap, a collision or leaving the map. "

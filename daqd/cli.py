@@ -401,6 +401,8 @@ def cmd_navigate(args):
 
 
 def _add_navigate(sub):
+    from daqd.repertoires import NOMINAL_WORLD, WORLDS
+
     p = sub.add_parser(
         "navigate", help="reach a goal in a maze with RTE (GP + MCTS) and a repertoire (Fig. 5)",
         description="One reset-free RTE trial in pybullet: plan with MCTS over the GP-corrected repertoire, "
@@ -409,7 +411,7 @@ def _add_navigate(sub):
     p.add_argument("--repertoire", required=True, metavar="RUN.h5[:EVALS]",
                    help="run file, optionally with the snapshot's evaluation count (e.g. qd/run.h5:50000)")
     p.add_argument("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
-    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim",
+    p.add_argument("--world", choices=list(WORLDS), default=NOMINAL_WORLD,
                    help="the discovery simulator, or one with perturbed physics standing in for the real robot")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     p.add_argument("--out", required=True, help="trial file to write (daqd.navigation_trial)")
@@ -584,6 +586,8 @@ def cmd_render(args):
 
 
 def _add_render(sub):
+    from daqd.repertoires import NOMINAL_WORLD, WORLDS
+
     p = sub.add_parser(
         "render", help="animate skills of a run file, or replay a navigation trial",
         description=(
@@ -601,7 +605,7 @@ def _add_render(sub):
     p.add_argument("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)")
     p.add_argument("--fps", type=_positive_int, help="frames per second (default 20)")
     p.add_argument("--damage", default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate")
-    p.add_argument("--world", choices=["sim", "reality-gap"], default="sim", help="as in navigate")
+    p.add_argument("--world", choices=list(WORLDS), default=NOMINAL_WORLD, help="as in navigate")
     p.add_argument("--repertoire", metavar="RUN.h5[:EVALS]",
                    help="with a trial file: the repertoire it ran with, to draw the GP's predictions")
     p.add_argument("--no-progress", action="store_true")

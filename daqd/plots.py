@@ -13,8 +13,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from daqd import atomic  # noqa: E402
-from daqd.aggregate import REPERTOIRE_LABELS, scenarios  # noqa: E402
+from daqd.aggregate import scenarios  # noqa: E402
 from daqd.algorithms import ALGORITHMS  # noqa: E402
+from daqd.repertoires import REPERTOIRES  # noqa: E402
 
 LABELS = {name: a.label for name, a in ALGORITHMS.items()}
 COLOURS = {name: a.colour for name, a in ALGORITHMS.items()}
@@ -105,9 +106,6 @@ def repertoire(run_path, out):
     return _save(fig, out)
 
 
-REPERTOIRE_COLOURS = {"daqd": COLOURS["daqd"], "qd": COLOURS["qd"], "qd_upper": "tab:green"}
-
-
 def _scenario_panels(df: pd.DataFrame, panel_size: tuple[float, float]):
     """Fig. 5's layout: one panel per damage (rows, "none" first) x world
     (columns, "sim" first). Returns the figure, the repertoires present (in
@@ -134,7 +132,7 @@ def navigation(csv, out):
             ok = trials[trials.success.astype(bool)]
             failed = trials[~trials.success.astype(bool)]
             data.append(ok.actions.to_numpy())
-            labels.append(f"{REPERTOIRE_LABELS[rep]}\n{len(failed)}/{len(trials)} fail")
+            labels.append(f"{REPERTOIRES[rep].label}\n{len(failed)}/{len(trials)} fail")
             if len(failed):
                 ax.scatter(np.full(len(failed), k + 1), failed.actions, marker="x", color="tab:red", zorder=3)
         ax.boxplot(data, showfliers=True)
@@ -186,10 +184,11 @@ def navigation_paths(csv, out):
             maze = mazes[maze_name]
             poses = content.data["poses"]
             ok = bool(row.success)
-            ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=REPERTOIRE_COLOURS[rep],
-                    label=f"{REPERTOIRE_LABELS[rep]} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
+            kind = REPERTOIRES[rep]
+            ax.plot(poses[:, 0], poses[:, 1], "-o", ms=2, lw=1, color=kind.colour,
+                    label=f"{kind.label} seed {row.seed}: {row.actions}{'' if ok else ' (fail)'}")
             if not ok:
-                ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=REPERTOIRE_COLOURS[rep])
+                ax.plot(*poses[-1, :2], "x", ms=8, mew=2, color=kind.colour)
         if maze is None:  # no trial in this damage x world combination
             ax.set_axis_off()
             continue

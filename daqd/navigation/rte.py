@@ -31,14 +31,17 @@ from typing import Any, Callable, Literal
 import numpy as np
 
 from daqd.config import ConfigError, check_bounds, from_dict, param, require
-from daqd.hexapod.sim import REALITY_GAP, Perturbation, SimConfig
+from daqd.hexapod.sim import Perturbation, SimConfig
 from daqd.navigation.gp import GPConfig, RepertoireGP, outcome_to_prior, relative_outcome
 from daqd.navigation.maze import ROBOT_RADIUS, load_maze
 from daqd.navigation.mcts import MCTSConfig, Planner
+from daqd.repertoires import NOMINAL_WORLD, WORLDS, repertoire_name
 from daqd.rng import child_seed
 
 TRIAL_FORMAT = "daqd.navigation_trial"
 N_LEGS = 6
+#: the registry's worlds, as the Literal that from_dict checks and the schema states
+WorldName = Literal[tuple(WORLDS)]
 
 
 log = logging.getLogger(__name__)
@@ -53,7 +56,7 @@ class NavigationConfig:
     zero_posture_s: float = param(1.0, ge=0, doc="zero-controller time (s) after each 3-s skill "
                                                  "(RTE: 1 s \"stabilise\")")
     damage: tuple[int, ...] = param((), doc="removed legs (0-5); the repertoire was learnt intact")
-    world: Literal["sim", "reality-gap"] = param("sim", doc="the nominal simulator or the reality-gap world")
+    world: WorldName = param(NOMINAL_WORLD, doc="the nominal simulator or the reality-gap world")
     robot_radius: float = param(ROBOT_RADIUS, gt=0, doc="the planner's robot disc (m; RTE: 0.125)")
     failure_on: Literal["contact", "geometry"] = param(
         "geometry", doc="collision criterion: geometry (RTE's: the measured centre within obstacle + robot "
@@ -73,7 +76,7 @@ class NavigationConfig:
 
     @property
     def perturbation(self) -> Perturbation:
-        return REALITY_GAP if self.world == "reality-gap" else Perturbation()
+        return WORLDS[self.world].perturbation()
 
 
 @dataclass
@@ -247,11 +250,9 @@ def damage_label(legs: tuple[int, ...]) -> str:
 
 
 def repertoire_label(algo: str, snapshot: int | None) -> str:
-    """The workflow's repertoire names: DA-QD@B = "daqd", QD@B (a snapshot of
-    the long QD run) = "qd", QD@upper (its final archive) = "qd_upper"."""
-    if algo == "qd":
-        return "qd" if snapshot is not None else "qd_upper"
-    return algo
+    """The workflow's repertoire name (daqd.repertoires) of a run of ``algo`` read at
+    ``snapshot`` (None: its final archive)."""
+    return repertoire_name(algo, snapshot)
 
 
 def navigate(

@@ -14,6 +14,7 @@ from snakemake.logging import logger
 from snakemake.utils import validate
 
 from daqd.algorithms import ALGORITHMS, sections_of
+from daqd.repertoires import REPERTOIRES, WORLDS
 
 
 def _validate_config(schema):
@@ -60,7 +61,9 @@ NAV = config["navigation"]
 NAV_REPERTOIRES = list(NAV["repertoires"])
 NAV_DAMAGES = [str(d) for d in NAV["damages"]]
 NAV_WORLDS = list(NAV["worlds"])
-# QD@B: the snapshot of the long omni QD run at B real evaluations (not another run).
+# the omni runs the listed repertoire kinds are read from (daqd.repertoires)
+NAV_ALGOS = sorted({REPERTOIRES[r].algorithm for r in NAV_REPERTOIRES})
+# B of the kinds that are a snapshot ("at_b"; QD@B: of the long omni QD run, not another run)
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 # the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
 FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
@@ -75,18 +78,20 @@ def _check_config():
     big = [s for s in SEEDS if not 0 <= s < 2**63]
     if big:
         raise WorkflowError(f"seeds: {big} outside [0, 2^63): daqd's seeds are integers in [0, 2^63)")
-    needed = set(OMNI_ALGOS) | {"daqd"} | ({"qd"} if {"qd", "qd_upper"} & set(NAV_REPERTOIRES) else set())
+    needed = set(OMNI_ALGOS) | {"daqd"} | set(NAV_ALGOS)
     missing = sorted(needed - set(BUDGET))
     if missing:
         raise WorkflowError(
             f"sample_efficiency.budget has no entry for {missing}: give each algorithm in "
             f"sample_efficiency.algorithms (and daqd, qd, which Table I and navigation use) a budget"
         )
-    if "qd" in NAV_REPERTOIRES and QD_SNAPSHOT > BUDGET["qd"]:
-        raise WorkflowError(
-            f"navigation.qd_snapshot (QD@B, B = {QD_SNAPSHOT}) exceeds "
-            f"sample_efficiency.budget.qd = {BUDGET['qd']}: QD@B is a snapshot of that run"
-        )
+    for kind in (REPERTOIRES[r] for r in NAV_REPERTOIRES):
+        if kind.snapshot == "at_b" and QD_SNAPSHOT > BUDGET[kind.algorithm]:
+            raise WorkflowError(
+                f"navigation.qd_snapshot ({kind.label}, B = {QD_SNAPSHOT}) exceeds "
+                f"sample_efficiency.budget.{kind.algorithm} = {BUDGET[kind.algorithm]}: "
+                f"{kind.label} is a snapshot of that run"
+            )
     fig = config["sample_efficiency"]["repertoire_figure"]
     if fig["seed"] not in SEEDS:
         raise WorkflowError(
@@ -106,7 +111,7 @@ def _check_with_package():
     from daqd.algorithms import typed_sections
 
     try:
-        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"}):
+        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"} | set(NAV_ALGOS)):
             typed_sections(algo, get_task("omni"), discovery_config("omni", algo))
         typed_sections("qd", get_task("forward"), discovery_config("forward", "qd"))
         from_dict(TransferStage, transfer_config())
@@ -133,8 +138,8 @@ def _one_of(names):
 wildcard_constraints:
     seed=r"\d+",
     damage=r"none|[0-5]",
-    world=r"sim|reality-gap",
-    repertoire=r"daqd|qd_upper|qd",
+    world=_one_of(WORLDS),
+    repertoire=_one_of(REPERTOIRES),
 
 
 # --------------------------------------------------------------------------------------
@@ -193,15 +198,15 @@ STAGE_SOURCES = {
     # an algorithm's job adds the parts its registry entry lists (M-QD, DA-QD: models/)
     "discover": CORE + SIMULATION + LOOP,
     "transfer": CORE + SIMULATION + LOOP + ("models", "transfer.py"),
-    "navigate": CORE + SIMULATION + ("qd", "navigation"),
-    "aggregate": CORE + ("aggregate.py", "algorithms.py"),
+    "navigate": CORE + SIMULATION + ("qd", "navigation", "repertoires.py"),
+    "aggregate": CORE + ("aggregate.py", "algorithms.py", "repertoires.py"),
     "table1": CORE + ("aggregate.py", "transfer.py"),  # Table I rows come from transfer.py
     # labels and colours (algorithms.py), Fig. 5's repertoire names and order (aggregate.py)
     "model_check": CORE + SIMULATION + ("qd", "models", "model_check.py"),
     # model_check.py: the columns of the model-check figure
-    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py", "model_check.py"),
-    "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
-    "render": CORE + SIMULATION + ("render.py", "navigation"),  # replays skills, the GP and the maze
+    "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py", "model_check.py", "repertoires.py"),
+    "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "repertoires.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
+    "render": CORE + SIMULATION + ("render.py", "navigation", "repertoires.py"),  # replays skills, the GP and the maze
 }
 # not run by any rule: cli.py only parses arguments (listing it would rerun every stage
 # for a change to one subcommand); the rest serves inspect, benchmarks, the schema and
@@ -251,15 +256,15 @@ def navigation_config():
 
 
 def omni_snapshot_args(algo):
-    """The long omni QD run stores the QD@B snapshot navigation reads; a model writer
-    keeps its model at the model-check counts below its budget (a snapshot only
-    observes: the run is the same without it)."""
-    if algo == "qd" and "qd" in NAV_REPERTOIRES:
-        return f"--snapshots {QD_SNAPSHOT}"
-    counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
-    if ALGORITHMS[algo].writes_model and counts:
-        return "--snapshots " + ",".join(str(n) for n in counts)
-    return ""
+    """A run that a listed repertoire kind reads at B (QD@B: the long omni QD run)
+    stores that snapshot; a model writer keeps its model at the model-check counts
+    below its budget (a snapshot only observes: the run is the same without it)."""
+    counts = []
+    if ALGORITHMS[algo].writes_model:
+        counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
+    if any(REPERTOIRES[r].algorithm == algo and REPERTOIRES[r].snapshot == "at_b" for r in NAV_REPERTOIRES):
+        counts += [QD_SNAPSHOT] if QD_SNAPSHOT not in counts else []
+    return "--snapshots " + ",".join(str(n) for n in counts) if counts else ""
 
 
 def model_checks():
@@ -306,8 +311,8 @@ def forward_budget_args(wildcards):
 
 
 def repertoire_algo(repertoire):
-    """DA-QD@B is the DA-QD run; QD@B and QD@upper are the long omni QD run."""
-    return "daqd" if repertoire == "daqd" else "qd"
+    """The omni run a repertoire kind is read from (QD@B and QD@upper: the long QD run)."""
+    return REPERTOIRES[repertoire].algorithm
 
 
 def repertoire_run(wildcards):
@@ -315,7 +320,7 @@ def repertoire_run(wildcards):
 
 
 def repertoire_snapshot(wildcards):
-    return f":{QD_SNAPSHOT}" if wildcards.repertoire == "qd" else ""
+    return f":{QD_SNAPSHOT}" if REPERTOIRES[wildcards.repertoire].snapshot == "at_b" else ""
 
 
 MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]

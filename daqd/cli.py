@@ -571,16 +571,15 @@ def cmd_render(args):
     from daqd.render import RenderConfig, render
 
     data = _stage_config(args)
-    for key in ("camera", "fps", "count"):
+    for key in ("camera", "count"):
         if getattr(args, key) is not None:
             data[key] = getattr(args, key)
-    if args.size is not None:
-        data["width"], data["height"] = args.size
     config = from_dict(RenderConfig, data, "render")
     if args.index is not None and args.count is not None:
         raise ValueError("give --index or --count, not both")
+    # --size and --fps: of the skills or of the replay, whichever FILE gives
     done = render(args.file, args.out, config, indices=args.index, damage=args.damage, world=args.world,
-                  repertoire=args.repertoire, progress=not args.no_progress)
+                  repertoire=args.repertoire, progress=not args.no_progress, size=args.size, fps=args.fps)
     what = f"skills {done['indices']}" if done["kind"] == "skills" else "navigation replay"
     print(f"{args.out}: {what}, {done['frames']} frames")
 
@@ -602,8 +601,9 @@ def _add_render(sub):
                    help="archive indices of the skills to draw (default: see --count)")
     p.add_argument("--count", type=_positive_int, help="how many skills: the best, then the farthest apart (default 4)")
     p.add_argument("--camera", choices=["follow", "fixed"], help="follow the base (default) or a fixed top view")
-    p.add_argument("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)")
-    p.add_argument("--fps", type=_positive_int, help="frames per second (default 20)")
+    p.add_argument("--size", type=_size, metavar="WxH",
+                   help="frame size in pixels (default 320x240; a replay: 480 wide, the maze's aspect)")
+    p.add_argument("--fps", type=_positive_int, help="frames per second (default 20; a replay: 4, one action a frame)")
     p.add_argument("--damage", default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate")
     p.add_argument("--world", choices=list(WORLDS), default=NOMINAL_WORLD, help="as in navigate")
     p.add_argument("--repertoire", metavar="RUN.h5[:EVALS]",

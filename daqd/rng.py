@@ -35,6 +35,14 @@ def child_seed(seed: int, name: str, *keys: int) -> int:
     return int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
+def seeds32(seed: int, name: str, *keys: int, count: int) -> list[int]:
+    """``count`` 32-bit integers from stream ``name`` keyed by ``keys`` (as
+    :func:`child_seed`), for generators seeded with a 32-bit integer: the planner's
+    numba kernels, one integer per tree."""
+    sequence = np.random.SeedSequence(child_seed(seed, name, *keys))
+    return [int(s) for s in sequence.generate_state(count, np.uint32)]
+
+
 def generator(seed: int, name: str) -> np.random.Generator:
     """A PCG64 generator on stream ``name`` of run ``seed``."""
     return np.random.Generator(np.random.PCG64(seed_sequence(seed, name)))

@@ -32,7 +32,7 @@ def test_a_failed_write_keeps_the_previous_file_and_names_the_target(tmp_path):
 
 
 def test_writers_create_parent_directories(tmp_path):
-    from daqd.render import write_animation
+    from daqd.render.files import write_animation
 
     frames = np.zeros((2, 4, 6, 3), np.uint8)
     out = write_animation(frames, tmp_path / "new" / "dir" / "x.gif", fps=5)
@@ -136,7 +136,7 @@ def test_tables_figures_and_animations_on_a_full_disk_fail_in_one_line(tmp_path,
     if what == "gif":
         code = '''
             import numpy as np
-            from daqd.render import write_animation
+            from daqd.render.files import write_animation
             try:
                 write_animation(np.zeros((3, 40, 60, 3), np.uint8), "/mnt/out.gif", fps=5)
             except OSError as e:

@@ -9,10 +9,10 @@ import pytest
 
 from daqd import h5
 from daqd.cli import main
-from daqd.render import (
-    RenderConfig, Skill, fixed_view, navigation_frames, pick_skills, project, read_gif, sheet,
-    skill_frames, write_animation,
-)
+from daqd.render import RenderConfig, ReplayConfig
+from daqd.render.files import read_gif, write_animation
+from daqd.render.replays import _gp_predictions, navigation_frames
+from daqd.render.skills import Skill, fixed_view, pick_skills, project, sheet, skill_frames
 from test_navigation import _fake_factory, _straight_run_file, straight_repertoire
 
 SMALL = RenderConfig(width=160, height=120, fps=10, count=1)
@@ -207,7 +207,7 @@ def trial(tmp_path, monkeypatch):
 
 def test_navigation_replay_draws_every_action(trial, tmp_path):
     out, run, result = trial
-    frames = navigation_frames(out, run, size=300)
+    frames = navigation_frames(out, run, ReplayConfig(width=300))
     assert len(frames) == result.n_actions + 1
     # the path grows: every frame differs from the one before
     assert all(np.abs(a.astype(int) - b.astype(int)).sum() > 0 for a, b in zip(frames[1:], frames[:-1]))
@@ -217,8 +217,6 @@ def test_navigation_replay_draws_every_action(trial, tmp_path):
 
 
 def test_gp_predictions_replay_the_trial(trial):
-    from daqd.render import _gp_predictions
-
     out, run, result = trial
     content = h5.read_file(out, "daqd.navigation_trial")
     predicted = _gp_predictions(content, h5.read_run(run))

@@ -21,6 +21,7 @@ from daqd.navigation import mcts
 from daqd.navigation.gp import RepertoireGP, outcome_to_prior, relative_outcome
 from daqd.navigation.maze import load_maze
 from daqd.navigation.mcts import MCTSConfig, Planner
+from daqd.navigation.pose import compose
 
 TARGET_S_PER_ACTION = 1.0
 
@@ -37,12 +38,6 @@ def synthetic_repertoire(m: int = 1500, seed: int = 0):
     return (outcome[:, :2] + 1.5) / 3.0, outcome
 
 
-def _compose(pose, o):
-    x, y, th = pose
-    c, s = np.cos(th), np.sin(th)
-    return (x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], float(np.angle(np.exp(1j * (th + o[2])))))
-
-
 def _navigation_times(planner, maze, desc, outcome, steps: int):
     """Plan-and-move on kinematics: the true skills are the repertoire's turned
     by 0.3 rad and shortened by 20 %, so the GP keeps learning."""
@@ -52,9 +47,9 @@ def _navigation_times(planner, maze, desc, outcome, steps: int):
     pose, times = maze.start, []
     for step in range(steps):
         t0 = time.perf_counter()
-        plan = planner.plan(pose, gp.mean, gp.var, seed=step)
+        plan = planner.plan(pose, gp.mean, gp.var, seed=0, step=step)
         times.append(time.perf_counter() - t0)
-        new = _compose(pose, truth[plan.action])
+        new = compose(*pose, *truth[plan.action])
         gp.observe(plan.action, relative_outcome(pose, new))
         pose = new
         if maze.at_goal(*pose[:2]) or maze.collides_point(*pose[:2]):

@@ -43,6 +43,9 @@ from numba import njit
 
 from daqd.config import check_bounds, param
 from daqd.navigation.maze import Maze, heuristic_target, out_of_bounds, segment_hits_grid
+from daqd.navigation.pose import compose
+from daqd.navigation.pose import wrap as _wrap
+from daqd.rng import seeds32
 
 
 @dataclass(frozen=True)
@@ -82,11 +85,6 @@ class Plan(NamedTuple):
 
 
 @njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit(cache=True)
 def _reward(x0, y0, x1, y1, mz, p):
     """(reward, terminal) of the move (x0, y0) -> (x1, y1); ``mz`` the maze arrays, ``p`` the float params."""
     obstacles, obstacle_id, max_r, bounds, goal, cell, robot_r, goal_tol = mz
@@ -108,8 +106,7 @@ def _sample_move(x, y, th, i, mean, std, max_disp):
     my = min(max_disp, max(-max_disp, mean[i, 1] + s * np.random.normal()))
     mc = min(1.0, max(-1.0, mean[i, 2] + s * np.random.normal()))
     ms = min(1.0, max(-1.0, mean[i, 3] + s * np.random.normal()))
-    c, sn = math.cos(th), math.sin(th)
-    return x + c * mx - sn * my, y + sn * mx + c * my, _wrap(th + math.atan2(ms, mc))
+    return compose(x, y, th, mx, my, math.atan2(ms, mc))
 
 
 @njit(cache=True)
@@ -121,12 +118,10 @@ def _propose(x, y, th, mean, mz, dist, next_cell, n_samples):
     tx, ty, ok = heuristic_target(x, y, goal, cell, dist, next_cell, obstacles, obstacle_id, max_r, bounds, robot_r)
     if not ok:
         return np.random.randint(0, m)
-    c, sn = math.cos(th), math.sin(th)
     best, best_d2 = -1, np.inf
     for _ in range(n_samples):
         i = np.random.randint(0, m)
-        ex = x + c * mean[i, 0] - sn * mean[i, 1]
-        ey = y + sn * mean[i, 0] + c * mean[i, 1]
+        ex, ey, _ = compose(x, y, th, mean[i, 0], mean[i, 1], 0.0)
         d2 = (ex - tx) ** 2 + (ey - ty) ** 2
         # collision check only for a candidate that would win
         if d2 < best_d2:
@@ -289,11 +284,6 @@ def _maze_tuple(maze: Maze):
     return mz, a.dist, a.next_cell
 
 
-def tree_seeds(seed: int, trees: int) -> list[int]:
-    """Independent 32-bit seeds for the K trees of one planning call."""
-    return [int(s) for s in np.random.SeedSequence(int(seed)).generate_state(trees, dtype=np.uint32)]
-
-
 class Planner:
     """MCTS over one maze; :meth:`plan` builds K fresh trees from a pose."""
 
@@ -310,14 +300,16 @@ class Planner:
         var = np.asarray(var, dtype=np.float64)
         return np.sqrt(var) if self.config.noise == "std" else var.copy()
 
-    def plan(self, pose, mean, var, seed: int) -> Plan:
-        """Best skill from ``pose`` (x, y, yaw) under the GP posterior (mean (M, 4), var (M,))."""
+    def plan(self, pose, mean, var, seed: int, step: int = 0) -> Plan:
+        """Best skill from ``pose`` (x, y, yaw) under the GP posterior (mean (M, 4), var (M,)).
+        The K trees draw from the "planner" stream of run ``seed`` (daqd.rng), keyed by the
+        trial's ``step``: every call of a trial searches with its own numbers."""
         mean = np.ascontiguousarray(mean, dtype=np.float64)
         std = self.sampling_std(var)
         x, y, th = (float(v) for v in pose)
         c = self.config
         totals: dict[int, list] = {}
-        for tree_seed in tree_seeds(seed, c.trees):
+        for tree_seed in seeds32(seed, "planner", step, count=c.trees):
             skills, values, visits = search(
                 x, y, th, tree_seed, c.iterations, mean, std, self._mz, self._dist, self._next, self._p, c.rollout_depth, c.heuristic_samples
             )

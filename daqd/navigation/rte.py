@@ -140,11 +140,6 @@ def _repertoire_arrays(repertoire):
     return g, d, o
 
 
-def step_seed(seed: int, step: int) -> int:
-    """The planner's seed at ``step``: the trial's "planner" stream keyed by the step."""
-    return child_seed(seed, "planner", step)
-
-
 def _default_sim(config: NavigationConfig, obstacles, seed: int):
     from daqd.hexapod.sim import HexapodSim
 
@@ -181,7 +176,7 @@ def run_trial(
         for step in range(config.max_actions):
             before = measured[-1]
             t0 = time.perf_counter()
-            plan = planner.plan(before, gp.mean, gp.var, seed=step_seed(seed, step))
+            plan = planner.plan(before, gp.mean, gp.var, seed=seed, step=step)
             plan_s.append(time.perf_counter() - t0)
             result = sim.run_skill(genotypes[plan.action], zero_posture_s=config.zero_posture_s)
             poses.append(sim.pose())

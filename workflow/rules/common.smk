@@ -206,7 +206,7 @@ STAGE_SOURCES = {
     # model_check.py: the columns of the model-check figure
     "plot": CORE + ("plots.py", "algorithms.py", "aggregate.py", "model_check.py", "repertoires.py"),
     "plot_paths": CORE + ("plots.py", "algorithms.py", "aggregate.py", "repertoires.py", "navigation/__init__.py", "navigation/maze.py", "navigation/maps"),  # draws the maze
-    "render": CORE + SIMULATION + ("render.py", "navigation", "repertoires.py"),  # replays skills, the GP and the maze
+    "render": CORE + SIMULATION + ("render", "navigation", "repertoires.py"),  # replays skills, the GP and the maze
 }
 # not run by any rule: cli.py only parses arguments (listing it would rerun every stage
 # for a change to one subcommand); the rest serves inspect, benchmarks, the schema and

@@ -51,5 +51,8 @@ rule render_navigation:
     threads: 1
     params:
         snapshot=repertoire_snapshot,
+        # only the replay's section: a change to the skill sheet's size reruns no replay
+        config_json=to_json({"replay": config.get("render", {}).get("replay", {})}),
     shell:
-        "daqd render {input.trial} --repertoire {input.run}{params.snapshot} --out {output.gif} > {log} 2>&1"
+        "daqd render {input.trial} --repertoire {input.run}{params.snapshot} --out {output.gif}"
+        " --config-json {params.config_json:q} > {log} 2>&1"

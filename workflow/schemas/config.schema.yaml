@@ -526,8 +526,9 @@ $defs:
             - var
             default: std
   render:
-    description: 'RenderConfig of daqd.render (the skill sheet and the navigation replays; absent: these
-      defaults). How skills are drawn: image size, frame rate, camera, how many skills.'
+    description: 'RenderConfig of daqd.render.config (the skill sheet and the navigation replays; absent:
+      these defaults). How skills are drawn: image size, frame rate, camera, how many skills; and trial
+      replays.'
     type: object
     additionalProperties: false
     properties:
@@ -562,6 +563,31 @@ $defs:
         minimum: 1
         maximum: 36
         default: 4
+      replay:
+        description: 'How a navigation trial is replayed: one top view per action.'
+        type: object
+        additionalProperties: false
+        properties:
+          width:
+            description: frame width (px)
+            type: integer
+            minimum: 64
+            maximum: 1920
+            default: 480
+          height:
+            description: 'frame height (px); null: the maze''s aspect, and room for the title'
+            oneOf:
+            - type: integer
+              minimum: 64
+              maximum: 1080
+            - type: 'null'
+            default: null
+          fps:
+            description: frames, i.e. actions, per second
+            type: integer
+            minimum: 1
+            maximum: 100
+            default: 4
 properties:
   seeds:
     description: replications; every experiment runs once per seed

@@ -1,4 +1,4 @@
-"""Animations of skills and of navigation trials (``daqd render``).
+"""Skill sheets: skills of a run file replayed in pybullet (``daqd render RUN.h5``).
 
 A skill is replayed in the same pybullet world as its evaluation (same :class:`SimConfig`,
 same settled snapshot), so the picture shows the episode the archive scored; frames come
@@ -7,23 +7,18 @@ substeps. Floor marks (a 0.25 m grid, the omni descriptor's target) are drawn in
 image only where the segmentation mask says "floor", so the robot hides them as a real
 mark on the ground would be hidden. Everything is a pure function of the run file and the
 options: the same call writes the same frames.
-
-A navigation trial is replayed from its trial file alone (top view, one frame per action);
-given the repertoire it was run with, the GP's prediction for each chosen skill is drawn
-too, recomputed by replaying the trial's observations through the same GP.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
-from daqd import atomic
-from daqd.config import ConfigError, check_bounds, param
+from daqd.render.config import RenderConfig
+from daqd.render.files import write_animation
+from daqd.repertoires import NOMINAL_WORLD, get_world
 
 #: robot colours (RGBA): a red body the eye (and the tests) can find, dark legs
 BODY_RGBA = (0.85, 0.15, 0.1, 1.0)
@@ -33,24 +28,6 @@ GRID_RGB = (150, 150, 150)
 TARGET_RGB = (30, 90, 220)
 CAPTION_H = 13  # px per caption line
 FOV = 50.0  # vertical field of view (degrees)
-
-
-@dataclass(frozen=True)
-class RenderConfig:
-    """How skills are drawn: image size, frame rate, camera, how many skills."""
-
-    width: int = param(320, ge=64, le=1920, doc="frame width (px)")
-    height: int = param(240, ge=64, le=1080, doc="frame height (px)")
-    fps: int = param(20, ge=1, le=100, doc="frames per second (at most the 100 Hz control rate)")
-    camera: Literal["follow", "fixed"] = param(
-        "follow", doc="follow: a camera that follows the base; fixed: a top view of the whole path")
-    count: int = param(4, ge=1, le=36, doc="skills drawn from a run file: the best, then the farthest-apart "
-                                           "descriptors (ignored with explicit indices)")
-
-    def __post_init__(self):
-        check_bounds(self, "render")
-        if self.camera not in ("follow", "fixed"):
-            raise ConfigError(f"render.camera must be 'follow' or 'fixed', got {self.camera!r}")
 
 
 # --- which skills ---------------------------------------------------------------------
@@ -183,16 +160,16 @@ class Skill:
 
 
 def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderConfig(), damage=(),
-                 world: str = "sim", caption: bool = True):
+                 world: str = NOMINAL_WORLD, caption: bool = True):
     """Frames (F, H, W, 3) uint8 of one episode of ``skill``, and the episode's states."""
-    from daqd.hexapod.sim import REALITY_GAP, HexapodSim, SimConfig
+    from daqd.hexapod.sim import HexapodSim, SimConfig
     from daqd.hexapod.sim import p  # pybullet, imported quietly
     from daqd.navigation.rte import damage_label
     from daqd.tasks import OMNI_HALF_RANGE
 
     sim_config = sim_config or SimConfig()
     every = frame_steps(config, sim_config)
-    perturbation = REALITY_GAP if world == "reality-gap" else None
+    perturbation = get_world(world).perturbation()
     frames, seg_masks, views = [], [], []
     with HexapodSim(sim_config, removed_legs=damage, perturbation=perturbation) as sim:
         _colour_robot(p, sim)
@@ -233,7 +210,7 @@ def skill_frames(skill: Skill, sim_config=None, config: RenderConfig = RenderCon
     lines = [f"skill {skill.index}, fitness {skill.fitness:.3f}",
              "descriptor (" + ", ".join(f"{v:.2f}" for v in skill.descriptor) + ")",
              f"moved ({final[0]:+.2f}, {final[1]:+.2f}) m"]
-    if damage or world != "sim":
+    if damage or world != NOMINAL_WORLD:
         lines.append(f"damage: {damage_label(tuple(damage))}, world: {world}")
     overlay = None
     for frame, floor_mask, (view, proj) in zip(frames, seg_masks, views):
@@ -266,160 +243,14 @@ def sheet(animations: list[np.ndarray], columns: int | None = None) -> np.ndarra
     return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], axis=2) for r in range(rows)], axis=1)
 
 
-# --- files ----------------------------------------------------------------------------
-
-FORMATS = (".gif", ".mp4")
-
-
-def check_animation_path(out) -> Path:
-    out = Path(out)
-    if out.suffix.lower() not in FORMATS:
-        raise ValueError(f"{out}: unknown animation format {out.suffix!r}; use one of {', '.join(FORMATS)}")
-    return out
-
-
-def write_animation(frames: np.ndarray, out, fps: float) -> Path:
-    """Write (F, H, W, 3) uint8 frames as a GIF (Pillow) or an MP4 (imageio-ffmpeg, if
-    installed), atomically (``daqd.atomic``): a failure leaves no partial file behind."""
-    out = check_animation_path(out)
-    suffix = out.suffix.lower()
-    frames = np.asarray(frames)
-    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
-        raise ValueError(f"frames must be (F, H, W, 3) uint8 with F >= 1, got {frames.shape} {frames.dtype}")
-    # the temporary keeps the suffix: Pillow and ffmpeg pick the format from the name
-    with atomic.replacing(out, suffix) as tmp:
-        if suffix == ".gif":
-            from PIL import Image
-
-            images = [Image.fromarray(f) for f in frames]
-            # GIF durations are whole centiseconds
-            duration = max(20, int(round(100.0 / fps)) * 10)
-            images[0].save(tmp, save_all=True, append_images=images[1:], duration=duration, loop=0, optimize=False)
-        else:
-            try:
-                import imageio_ffmpeg
-            except ImportError:
-                raise ValueError(f"{out}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
-                                 "or write a .gif") from None
-            h, w = frames.shape[1:3]
-            # H.264 wants even sizes
-            frames = frames[:, : h - h % 2, : w - w % 2]
-            writer = imageio_ffmpeg.write_frames(str(tmp), (frames.shape[2], frames.shape[1]), fps=fps,
-                                                 macro_block_size=1, ffmpeg_log_level="error")
-            writer.send(None)
-            for f in frames:
-                writer.send(np.ascontiguousarray(f))
-            writer.close()
-    return out
-
-
-def read_gif(path) -> np.ndarray:
-    """Frames (F, H, W, 3) uint8 of a GIF (tests, and a reader's own checks)."""
-    from PIL import Image, ImageSequence
-
-    with Image.open(path) as img:
-        return np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(img)])
-
-
-# --- navigation replay ----------------------------------------------------------------
-
-
-def _gp_predictions(trial, repertoire) -> np.ndarray:
-    """(n, 3) world poses the GP predicted for each chosen skill, from the measured pose
-    it was planned from: the trial's observations replayed through the same GP."""
-    from daqd.config import from_dict
-    from daqd.navigation.gp import RepertoireGP, outcome_to_prior
-    from daqd.navigation.rte import NavigationConfig
-
-    config = from_dict(NavigationConfig, trial.config)
-    gp = RepertoireGP.from_config(repertoire.descriptors, outcome_to_prior(repertoire.outcome), config.gp)
-    measured, skills, outcomes = trial.data["measured_poses"], trial.data["skills"], trial.data["outcomes"]
-    if len(repertoire.genotypes) <= (skills.max() if len(skills) else -1):
-        raise ValueError(f"{repertoire.path}: {len(repertoire.genotypes)} skills, but the trial chose skill "
-                         f"{int(skills.max())}: not the repertoire of this trial")
-    out = np.empty((len(skills), 3))
-    for k, (skill, seen) in enumerate(zip(skills, outcomes)):
-        dx, dy, c, s = gp.mean[skill]
-        x0, y0, th0 = measured[k]
-        out[k] = (x0 + math.cos(th0) * dx - math.sin(th0) * dy, y0 + math.sin(th0) * dx + math.cos(th0) * dy,
-                  th0 + math.atan2(s, c))
-        gp.observe(int(skill), seen)
-    return out
-
-
-def navigation_frames(trial_path, repertoire=None, size: int = 480) -> np.ndarray:
-    """One top-view frame per action of a trial (and the start): the maze, the
-    executed path so far (true poses), the pose the robot measured, the GP's predicted
-    end of the current action (given the repertoire), contacts, the goal and the end."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from daqd import h5
-    from daqd.navigation.maze import load_maze
-
-    trial = h5.read_file(trial_path, "daqd.navigation_trial")
-    summary = h5.attr_json(trial.attrs, "summary")
-    maze = load_maze(summary["maze"])
-    poses, measured = trial.data["poses"], trial.data["measured_poses"]
-    contact = trial.data["contact"].astype(bool)
-    planned = None
-    if repertoire is not None:
-        planned = _gp_predictions(trial, h5.read_run(repertoire) if not hasattr(repertoire, "outcome") else repertoire)
-    n = len(poses) - 1
-    dpi = 100
-    xmin, xmax, ymin, ymax = maze.bounds
-    # the map's aspect, and room for the two title lines
-    fig, ax = plt.subplots(figsize=(size / dpi, (size * (ymax - ymin) / (xmax - xmin) + 40) / dpi), dpi=dpi)
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.86)
-    frames = []
-    try:
-        for k in range(n + 1):
-            ax.clear()
-            for x, y, r in maze.obstacles:
-                ax.add_patch(plt.Circle((x, y), r, color="0.35", lw=0))
-            ax.plot(*maze.start[:2], "k^", ms=6)
-            ax.add_patch(plt.Circle(maze.goal, maze.goal_tolerance, fill=False, color="g", lw=1.5))
-            ax.plot(poses[: k + 1, 0], poses[: k + 1, 1], "-", color="tab:blue", lw=1.2, label="executed")
-            ax.plot(measured[k, 0], measured[k, 1], "o", ms=3, color="tab:blue", mfc="none", label="measured")
-            hits = np.flatnonzero(contact[:k]) + 1
-            if len(hits):
-                ax.plot(poses[hits, 0], poses[hits, 1], "o", ms=5, color="tab:orange", label="contact")
-            if planned is not None and k < n:
-                ax.annotate("", xy=planned[k, :2], xytext=measured[k, :2],
-                            arrowprops=dict(arrowstyle="->", color="tab:purple", lw=1.2, ls="--"))
-                ax.plot([], [], "--", color="tab:purple", label="GP prediction")
-            x, y, th = poses[k]
-            ax.arrow(x, y, 0.12 * math.cos(th), 0.12 * math.sin(th), width=0.012, color="k", lw=0)
-            status = ""
-            if k == n:
-                status = {"goal": ": goal", "collision": ": collision", "out_of_map": ": out of map",
-                          "cap": ": action cap"}[summary["termination"]]
-                if summary["termination"] in ("collision", "out_of_map", "cap"):
-                    ax.plot(x, y, "x", ms=10, mew=2.5, color="tab:red")
-            ax.set_title(f"{summary['repertoire']} seed {summary['seed']}, damage {summary['damage']}, "
-                         f"{summary['world']}\naction {k}/{n}{status}", fontsize=7)
-            ax.set_xlim(xmin, xmax)
-            ax.set_ylim(ymin, ymax)
-            ax.set_aspect("equal")
-            ax.tick_params(labelsize=6)
-            ax.legend(fontsize=5, loc="lower right", framealpha=0.8)
-            fig.canvas.draw()
-            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    finally:
-        plt.close(fig)
-    return np.stack(frames)
-
-
 # --- the command ----------------------------------------------------------------------
 
 
-def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damage=None, world: str = "sim",
-           repertoire=None, progress: bool = True) -> dict:
-    """``daqd render``: a run file (``RUN.h5[:EVALS]``) gives an animation of chosen
-    skills (one, or a sheet of several); a trial file gives its navigation replay.
-    Returns what was drawn (for the log)."""
+def render_skills(path, out, config: RenderConfig = RenderConfig(), indices=None, damage=None,
+                  world: str = NOMINAL_WORLD, progress: bool = True) -> dict:
+    """Skills of a run file (``RUN.h5[:EVALS]``): one animation, or a sheet of several
+    (``indices``, else ``config.count`` by :func:`pick_skills`), at ``config``'s size and
+    frame rate. Returns what was drawn (for the log)."""
     from tqdm import tqdm
 
     from daqd import h5
@@ -427,20 +258,7 @@ def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damag
     from daqd.hexapod.sim import SimConfig
     from daqd.navigation.rte import parse_damage
 
-    check_animation_path(out)
-    file_path, _ = h5.parse_spec(path)
-    header = h5.read_file(file_path, datasets=False)
-    fmt = header.format
-    if fmt == "daqd.navigation_trial":
-        if indices is not None or damage is not None or world != "sim":
-            raise ValueError(f"{file_path} is a navigation trial: --index, --damage and --world apply to run files")
-        frames = navigation_frames(file_path, repertoire)
-        write_animation(frames, out, fps=4)
-        return {"kind": "navigation", "frames": len(frames)}
-    if fmt != "daqd.run":
-        raise h5.FormatError(f"{file_path}: a {fmt} file; daqd render draws run files and navigation trials")
-    if repertoire is not None:
-        raise ValueError("--repertoire goes with a navigation trial file, not with a run file")
+    header = h5.read_file(h5.parse_spec(path)[0], datasets=False)
     run = h5.read_run(path)
     sim_config = from_dict(SimConfig, header.config.get("sim") or {}, "sim")
     legs = parse_damage(damage)

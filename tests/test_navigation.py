@@ -6,10 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from daqd.navigation.gp import DEFAULT_LENGTH_SCALE, RepertoireGP, outcome_to_prior
 from daqd.navigation.maze import MazeError, load_maze, parse_maze, segment_hits, segment_hits_grid
+from daqd.navigation import mt
 from daqd.navigation.mcts import MCTSConfig, Planner
+from daqd.navigation.pose import compose as pose_compose
 from daqd.navigation.rte import NavigationConfig, parse_damage, relative_outcome, run_trial
 
 # -- helpers ---------------------------------------------------------------------------
@@ -26,9 +29,7 @@ def straight_repertoire(n_dirs=16, lengths=(0.3, 0.6)):
 
 
 def compose(pose, outcome):
-    x, y, th = pose
-    dx, dy, dth = outcome
-    return (x + math.cos(th) * dx - math.sin(th) * dy, y + math.sin(th) * dx + math.cos(th) * dy, math.atan2(math.sin(th + dth), math.cos(th + dth)))
+    return pose_compose(*pose, *outcome)
 
 
 class KinematicSim:
@@ -275,6 +276,70 @@ def test_mcts_deterministic_and_avoids_walls():
     plan = planner.plan(pose, prior, np.zeros(len(prior)), seed=0)
     end = compose(pose, outcome[plan.action])
     assert not maze.collides_segment(*pose[:2], *end[:2])
+
+
+def test_pose_composition():
+    rng = np.random.default_rng(0)
+    for x, y, th, dx, dy, dth in rng.uniform(-4, 4, (200, 6)):
+        c, s = math.cos(th), math.sin(th)
+        x1, y1, th1 = pose_compose(x, y, th, dx, dy, dth)
+        np.testing.assert_allclose([x1, y1], [x + c * dx - s * dy, y + s * dx + c * dy], atol=1e-12)
+        assert -math.pi <= th1 < math.pi and math.isclose(math.cos(th1), math.cos(th + dth), abs_tol=1e-12)
+        assert math.isclose(math.sin(th1), math.sin(th + dth), abs_tol=1e-12)
+
+
+@njit
+def _numba_global_draws(seed, ops, sizes):
+    np.random.seed(seed)
+    out = np.empty(len(ops))
+    for k in range(len(ops)):
+        out[k] = np.random.random() if ops[k] == 0 else np.random.normal() if ops[k] == 1 else np.random.randint(0, sizes[k])
+    return out
+
+
+@njit
+def _own_draws(seed, ops, sizes):
+    state = mt.new_state(seed)
+    out = np.empty(len(ops))
+    for k in range(len(ops)):
+        out[k] = mt.random(state) if ops[k] == 0 else mt.normal(state) if ops[k] == 1 else mt.randint(state, sizes[k])
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 7, 2**32 - 1])
+def test_planner_generator_draws_what_numba_global_generator_drew(seed):
+    """The trials written before MCTS had its own generator are reproduced bit for bit:
+    the same uniforms, normals (the kept second of a pair too) and bounded integers."""
+    rng = np.random.default_rng(seed)
+    ops = rng.integers(0, 3, 50_000)
+    sizes = rng.choice([1, 2, 3, 1000, 1500, 2**31 + 5, 2**32 + 3, 2**40 + 7], len(ops)).astype(np.int64)
+    a, b = _numba_global_draws(seed, ops, sizes), _own_draws(seed, ops, sizes)
+    assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
+@njit
+def _numba_global_next(seed):
+    if seed >= 0:
+        np.random.seed(seed)
+    return np.random.random()
+
+
+def test_planner_leaves_numba_global_generator_alone():
+    """Planning neither reseeds nor draws from the generator every numba function of
+    the process shares, and one step's plan is a function of (seed, step) alone."""
+    maze = load_maze("default")
+    prior = outcome_to_prior(straight_repertoire()[2])
+    planner = Planner(maze, SMALL)
+    var = np.full(len(prior), 0.5)
+    _numba_global_next(5)
+    expected = _numba_global_next(-1)
+    _numba_global_next(5)
+    a = planner.plan(maze.start, prior, var, seed=3, step=2)
+    assert _numba_global_next(-1) == expected
+    b = planner.plan(maze.start, prior, var, seed=3, step=2)
+    assert a.action == b.action and np.array_equal(a.values, b.values) and np.array_equal(a.child_visits, b.child_visits)
+    c = planner.plan(maze.start, prior, var, seed=3, step=3)
+    assert not (np.array_equal(a.skills, c.skills) and np.array_equal(a.values, c.values))
 
 
 def test_mcts_config_checks():

@@ -25,6 +25,10 @@ Semantics, following RTE's ``mcts`` library and ``rte_hexa.cpp``:
 * the final action is the root child with the best mean value with the K trees'
   sums and visits merged per skill (RTE with k = 0: no exploration bonus).
 
+Random numbers: tree k of the planning call at step t of a trial of seed S draws from
+its own MT19937 (:mod:`daqd.navigation.mt`), seeded with the k-th 32-bit integer of
+stream "planner" of S keyed by t (:func:`daqd.rng.seeds32`).
+
 Departures: outcome noise uses std = sqrt(var) (``noise="std"``, correct and
 what RTE's mobile-robot code does; RTE's hexapod code passed the variance as the
 standard deviation, available as ``noise="var"``); ties of the best mean value
@@ -42,6 +46,7 @@ import numpy as np
 from numba import njit
 
 from daqd.config import check_bounds, param
+from daqd.navigation import mt
 from daqd.navigation.maze import Maze, heuristic_target, out_of_bounds, segment_hits_grid
 from daqd.navigation.pose import compose
 from daqd.navigation.pose import wrap as _wrap
@@ -99,28 +104,28 @@ def _reward(x0, y0, x1, y1, mz, p):
 
 
 @njit(cache=True)
-def _sample_move(x, y, th, i, mean, std, max_disp):
+def _sample_move(x, y, th, i, mean, std, max_disp, rng):
     """Noisy GP transition of skill i from (x, y, th): SE(2) composition."""
     s = std[i]
-    mx = min(max_disp, max(-max_disp, mean[i, 0] + s * np.random.normal()))
-    my = min(max_disp, max(-max_disp, mean[i, 1] + s * np.random.normal()))
-    mc = min(1.0, max(-1.0, mean[i, 2] + s * np.random.normal()))
-    ms = min(1.0, max(-1.0, mean[i, 3] + s * np.random.normal()))
+    mx = min(max_disp, max(-max_disp, mean[i, 0] + s * mt.normal(rng)))
+    my = min(max_disp, max(-max_disp, mean[i, 1] + s * mt.normal(rng)))
+    mc = min(1.0, max(-1.0, mean[i, 2] + s * mt.normal(rng)))
+    ms = min(1.0, max(-1.0, mean[i, 3] + s * mt.normal(rng)))
     return compose(x, y, th, mx, my, math.atan2(ms, mc))
 
 
 @njit(cache=True)
-def _propose(x, y, th, mean, mz, dist, next_cell, n_samples):
+def _propose(x, y, th, mean, mz, dist, next_cell, n_samples, rng):
     """RTE's action heuristic: of n_samples random skills, the one whose mean
     end point is closest to the A* waypoint, skipping colliding end points."""
     obstacles, obstacle_id, max_r, bounds, goal, cell, robot_r, goal_tol = mz
     m = mean.shape[0]
     tx, ty, ok = heuristic_target(x, y, goal, cell, dist, next_cell, obstacles, obstacle_id, max_r, bounds, robot_r)
     if not ok:
-        return np.random.randint(0, m)
+        return mt.randint(rng, m)
     best, best_d2 = -1, np.inf
     for _ in range(n_samples):
-        i = np.random.randint(0, m)
+        i = mt.randint(rng, m)
         ex, ey, _ = compose(x, y, th, mean[i, 0], mean[i, 1], 0.0)
         d2 = (ex - tx) ** 2 + (ey - ty) ** 2
         # collision check only for a candidate that would win
@@ -130,18 +135,18 @@ def _propose(x, y, th, mean, mz, dist, next_cell, n_samples):
             ):
                 best, best_d2 = i, d2
     if best < 0:
-        return np.random.randint(0, m)
+        return mt.randint(rng, m)
     return best
 
 
 @njit(cache=True)
-def _rollout(x, y, th, mean, std, mz, p, depth):
+def _rollout(x, y, th, mean, std, mz, p, depth, rng):
     gamma, max_disp = p[3], p[4]
     m = mean.shape[0]
     value, disc = 0.0, 1.0
     for _ in range(depth):
-        i = np.random.randint(0, m)
-        x1, y1, th1 = _sample_move(x, y, th, i, mean, std, max_disp)
+        i = mt.randint(rng, m)
+        x1, y1, th1 = _sample_move(x, y, th, i, mean, std, max_disp, rng)
         r, term = _reward(x, y, x1, y1, mz, p)
         value += disc * r
         disc *= gamma
@@ -153,12 +158,13 @@ def _rollout(x, y, th, mean, std, mz, p, depth):
 
 @njit(cache=True)
 def search(x0, y0, th0, seed, n_iter, mean, std, mz, dist, next_cell, p, rollout_depth, n_samples):
-    """One tree of ``n_iter`` iterations from (x0, y0, th0).
+    """One tree of ``n_iter`` iterations from (x0, y0, th0), its random numbers from
+    its own generator seeded with the 32-bit ``seed`` (daqd.navigation.mt).
 
     ``p`` = [c, a, b, gamma, max_disp, goal_reward, collision_reward, merge_d, merge_angle].
     Returns the root's children: (skills, value sums, visits).
     """
-    np.random.seed(seed)
+    rng = mt.new_state(seed)
     c_uct, a_w, b_w, gamma = p[0], p[1], p[2], p[3]
     max_disp, merge_d, merge_a = p[4], p[7], p[8]
     cap = n_iter + 2
@@ -191,7 +197,7 @@ def search(x0, y0, th0, seed, n_iter, mean, std, mz, dist, next_cell, p, rollout
             n_s, n_c = s_visits[s], s_nact[s]
             a = -1
             if n_c == 0 or n_s**a_w > n_c:
-                skill = _propose(sx[s], sy[s], sth[s], mean, mz, dist, next_cell, n_samples)
+                skill = _propose(sx[s], sy[s], sth[s], mean, mz, dist, next_cell, n_samples, rng)
                 k = s_first_act[s]
                 while k >= 0:
                     if a_skill[k] == skill:
@@ -219,7 +225,7 @@ def search(x0, y0, th0, seed, n_iter, mean, std, mz, dist, next_cell, p, rollout
             n_a, n_o = a_visits[a], a_nout[a]
             child = -1
             if n_a == 0 or n_a**b_w > n_o:
-                x1, y1, th1 = _sample_move(sx[s], sy[s], sth[s], a_skill[a], mean, std, max_disp)
+                x1, y1, th1 = _sample_move(sx[s], sy[s], sth[s], a_skill[a], mean, std, max_disp, rng)
                 k = a_first_out[a]
                 while k >= 0:
                     if (sx[k] - x1) ** 2 + (sy[k] - y1) ** 2 < merge_d * merge_d and abs(_wrap(sth[k] - th1)) < merge_a:
@@ -241,7 +247,7 @@ def search(x0, y0, th0, seed, n_iter, mean, std, mz, dist, next_cell, p, rollout
                 while k >= 0:
                     total += s_visits[k]
                     k = s_next[k]
-                u = np.random.random() * total
+                u = mt.random(rng) * total
                 k = a_first_out[a]
                 while k >= 0:
                     child = k
@@ -255,7 +261,7 @@ def search(x0, y0, th0, seed, n_iter, mean, std, mz, dist, next_cell, p, rollout
         # -- leaf value and backup
         value = 0.0
         if not s_term[s]:
-            value = _rollout(sx[s], sy[s], sth[s], mean, std, mz, p, rollout_depth)
+            value = _rollout(sx[s], sy[s], sth[s], mean, std, mz, p, rollout_depth, rng)
         s_visits[s] += 1
         for d in range(depth - 1, -1, -1):
             value = s_reward[path_c[d]] + gamma * value

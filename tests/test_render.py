@@ -216,6 +216,25 @@ def test_navigation_replay_draws_every_action(trial, tmp_path):
     assert len(read_gif(gif)) == result.n_actions + 1
 
 
+def test_a_replay_takes_its_size_and_rate_from_the_config(trial, tmp_path):
+    from PIL import Image
+
+    out, run, result = trial
+    default = navigation_frames(out)
+    assert default.shape[2] == 480  # the replay's defaults: 480 px wide, the maze's aspect
+    frames = navigation_frames(out, config=ReplayConfig(width=200, height=150))
+    assert frames.shape == (result.n_actions + 1, 150, 200, 3)
+    gif = tmp_path / "replay.gif"
+    assert main(["render", str(out), "--out", str(gif), "--size", "240x160", "--fps", "2"]) == 0
+    with Image.open(gif) as img:
+        assert img.size == (240, 160) and img.info["duration"] == 500
+    configured = tmp_path / "configured.gif"
+    assert main(["render", str(out), "--out", str(configured),
+                 "--config-json", '{"width": 100, "fps": 50, "replay": {"width": 320, "fps": 5}}']) == 0
+    with Image.open(configured) as img:
+        assert img.size[0] == 320 and img.info["duration"] == 200  # the skills' size and rate do not apply
+
+
 def test_gp_predictions_replay_the_trial(trial):
     out, run, result = trial
     content = h5.read_file(out, "daqd.navigation_trial")

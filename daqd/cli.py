@@ -24,7 +24,8 @@ import sys
 from pathlib import Path
 
 from daqd.errors import DaqdError
-from daqd.stage_config import deep_merge, stage_config
+from daqd.stage_config import stage_config
+from daqd.repertoires import NOMINAL_WORLD, WORLDS
 
 
 #: the largest seed numpy's SeedSequence and an HDF5 int64 attribute both hold
@@ -248,7 +249,7 @@ CONFIG = (
            help="the stage's hyperparameters as a JSON object (merged over --config); unknown keys are errors"),
 )
 DAMAGE = Option("--damage", default="none", help="'none' or the index (0-5) of the leg to remove")
-WORLD = Option("--world", choices=["sim", "reality-gap"], default="sim",
+WORLD = Option("--world", choices=list(WORLDS), default=NOMINAL_WORLD,
                help="the discovery simulator, or one with perturbed physics standing in for the real robot")
 
 
@@ -564,14 +565,16 @@ def cmd_render(args):
     from daqd.config import ConfigError, from_dict
     from daqd.render import RenderConfig, render
 
-    given = {key: getattr(args, key) for key in ("camera", "fps", "count") if getattr(args, key) is not None}
-    if args.size is not None:
-        given["width"], given["height"] = args.size
-    config = from_dict(RenderConfig, deep_merge(_stage_config(args), given), "render")
+    data = _stage_config(args)
+    for key in ("camera", "count"):
+        if getattr(args, key) is not None:
+            data[key] = getattr(args, key)
+    config = from_dict(RenderConfig, data, "render")
     if args.index is not None and args.count is not None:
         raise ConfigError("give --index or --count, not both")
+    # --size and --fps: of the skills or of the replay, whichever FILE gives
     done = render(args.file, args.out, config, indices=args.index, damage=args.damage, world=args.world,
-                  repertoire=args.repertoire, progress=not args.no_progress)
+                  repertoire=args.repertoire, progress=not args.no_progress, size=args.size, fps=args.fps)
     what = f"skills {done['indices']}" if done["kind"] == "skills" else "navigation replay"
     print(f"{args.out}: {what}, {done['frames']} frames")
 
@@ -585,8 +588,9 @@ def _add_render(sub):
                help="archive indices of the skills to draw (default: see --count)"),
         Option("--count", type=_positive_int, help="how many skills: the best, then the farthest apart (default 4)"),
         Option("--camera", choices=["follow", "fixed"], help="follow the base (default) or a fixed top view"),
-        Option("--size", type=_size, metavar="WxH", help="frame size in pixels (default 320x240)"),
-        Option("--fps", type=_positive_int, help="frames per second (default 20)"),
+        Option("--size", type=_size, metavar="WxH",
+               help="frame size in pixels (default 320x240; a replay: 480 wide, the maze's aspect)"),
+        Option("--fps", type=_positive_int, help="frames per second (default 20; a replay: 4, one action a frame)"),
         DAMAGE(default=None, help="'none' or the index (0-5) of a leg to remove, as in navigate"),
         WORLD(help="as in navigate"),
         Option("--repertoire", metavar="RUN.h5[:EVALS]", role="in", spec=True,

@@ -9,10 +9,10 @@ import pytest
 
 from daqd import h5
 from daqd.cli import main
-from daqd.render import (
-    RenderConfig, Skill, fixed_view, navigation_frames, pick_skills, project, read_gif, sheet,
-    skill_frames, write_animation,
-)
+from daqd.render import RenderConfig, ReplayConfig
+from daqd.render.files import read_gif, write_animation
+from daqd.render.replays import _gp_predictions, navigation_frames
+from daqd.render.skills import Skill, fixed_view, pick_skills, project, sheet, skill_frames
 from test_navigation import _fake_factory, _straight_run_file, straight_repertoire
 
 SMALL = RenderConfig(width=160, height=120, fps=10, count=1)
@@ -207,7 +207,7 @@ def trial(tmp_path, monkeypatch):
 
 def test_navigation_replay_draws_every_action(trial, tmp_path):
     out, run, result = trial
-    frames = navigation_frames(out, run, size=300)
+    frames = navigation_frames(out, run, ReplayConfig(width=300))
     assert len(frames) == result.n_actions + 1
     # the path grows: every frame differs from the one before
     assert all(np.abs(a.astype(int) - b.astype(int)).sum() > 0 for a, b in zip(frames[1:], frames[:-1]))
@@ -216,9 +216,26 @@ def test_navigation_replay_draws_every_action(trial, tmp_path):
     assert len(read_gif(gif)) == result.n_actions + 1
 
 
-def test_gp_predictions_replay_the_trial(trial):
-    from daqd.render import _gp_predictions
+def test_a_replay_takes_its_size_and_rate_from_the_config(trial, tmp_path):
+    from PIL import Image
 
+    out, run, result = trial
+    default = navigation_frames(out)
+    assert default.shape[2] == 480  # the replay's defaults: 480 px wide, the maze's aspect
+    frames = navigation_frames(out, config=ReplayConfig(width=200, height=150))
+    assert frames.shape == (result.n_actions + 1, 150, 200, 3)
+    gif = tmp_path / "replay.gif"
+    assert main(["render", str(out), "--out", str(gif), "--size", "240x160", "--fps", "2"]) == 0
+    with Image.open(gif) as img:
+        assert img.size == (240, 160) and img.info["duration"] == 500
+    configured = tmp_path / "configured.gif"
+    assert main(["render", str(out), "--out", str(configured),
+                 "--config-json", '{"width": 100, "fps": 50, "replay": {"width": 320, "fps": 5}}']) == 0
+    with Image.open(configured) as img:
+        assert img.size[0] == 320 and img.info["duration"] == 200  # the skills' size and rate do not apply
+
+
+def test_gp_predictions_replay_the_trial(trial):
     out, run, result = trial
     content = h5.read_file(out, "daqd.navigation_trial")
     predicted = _gp_predictions(content, h5.read_run(run))

@@ -15,6 +15,7 @@ from snakemake.utils import validate
 
 from daqd import stages as daqd_stages
 from daqd.algorithms import ALGORITHMS, sections_of
+from daqd.repertoires import REPERTOIRES, WORLDS
 
 
 def _validate_config(schema):
@@ -61,7 +62,9 @@ NAV = config["navigation"]
 NAV_REPERTOIRES = list(NAV["repertoires"])
 NAV_DAMAGES = [str(d) for d in NAV["damages"]]
 NAV_WORLDS = list(NAV["worlds"])
-# QD@B: the snapshot of the long omni QD run at B real evaluations (not another run).
+# the omni runs the listed repertoire kinds are read from (daqd.repertoires)
+NAV_ALGOS = sorted({REPERTOIRES[r].algorithm for r in NAV_REPERTOIRES})
+# B of the kinds that are a snapshot ("at_b"; QD@B: of the long omni QD run, not another run)
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 # the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
 FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
@@ -76,18 +79,20 @@ def _check_config():
     big = [s for s in SEEDS if not 0 <= s < 2**63]
     if big:
         raise WorkflowError(f"seeds: {big} outside [0, 2^63): daqd's seeds are integers in [0, 2^63)")
-    needed = set(OMNI_ALGOS) | {"daqd"} | ({"qd"} if {"qd", "qd_upper"} & set(NAV_REPERTOIRES) else set())
+    needed = set(OMNI_ALGOS) | {"daqd"} | set(NAV_ALGOS)
     missing = sorted(needed - set(BUDGET))
     if missing:
         raise WorkflowError(
             f"sample_efficiency.budget has no entry for {missing}: give each algorithm in "
             f"sample_efficiency.algorithms (and daqd, qd, which Table I and navigation use) a budget"
         )
-    if "qd" in NAV_REPERTOIRES and QD_SNAPSHOT > BUDGET["qd"]:
-        raise WorkflowError(
-            f"navigation.qd_snapshot (QD@B, B = {QD_SNAPSHOT}) exceeds "
-            f"sample_efficiency.budget.qd = {BUDGET['qd']}: QD@B is a snapshot of that run"
-        )
+    for kind in (REPERTOIRES[r] for r in NAV_REPERTOIRES):
+        if kind.snapshot == "at_b" and QD_SNAPSHOT > BUDGET[kind.algorithm]:
+            raise WorkflowError(
+                f"navigation.qd_snapshot ({kind.label}, B = {QD_SNAPSHOT}) exceeds "
+                f"sample_efficiency.budget.{kind.algorithm} = {BUDGET[kind.algorithm]}: "
+                f"{kind.label} is a snapshot of that run"
+            )
     fig = config["sample_efficiency"]["repertoire_figure"]
     if fig["seed"] not in SEEDS:
         raise WorkflowError(
@@ -107,7 +112,7 @@ def _check_with_package():
     from daqd.algorithms import typed_sections
 
     try:
-        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"}):
+        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"} | set(NAV_ALGOS)):
             typed_sections(algo, get_task("omni"), discovery_config("omni", algo))
         typed_sections("qd", get_task("forward"), discovery_config("forward", "qd"))
         from_dict(TransferStage, transfer_config())
@@ -134,8 +139,8 @@ def _one_of(names):
 wildcard_constraints:
     seed=r"\d+",
     damage=r"none|[0-5]",
-    world=r"sim|reality-gap",
-    repertoire=r"daqd|qd_upper|qd",
+    world=_one_of(WORLDS),
+    repertoire=_one_of(REPERTOIRES),
 
 
 # --------------------------------------------------------------------------------------
@@ -203,15 +208,15 @@ def navigation_config():
 
 
 def omni_snapshot_args(algo):
-    """The long omni QD run stores the QD@B snapshot navigation reads; a model writer
-    keeps its model at the model-check counts below its budget (a snapshot only
-    observes: the run is the same without it)."""
-    if algo == "qd" and "qd" in NAV_REPERTOIRES:
-        return f"--snapshots {QD_SNAPSHOT}"
-    counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
-    if ALGORITHMS[algo].writes_model and counts:
-        return "--snapshots " + ",".join(str(n) for n in counts)
-    return ""
+    """A run that a listed repertoire kind reads at B (QD@B: the long omni QD run)
+    stores that snapshot; a model writer keeps its model at the model-check counts
+    below its budget (a snapshot only observes: the run is the same without it)."""
+    counts = []
+    if ALGORITHMS[algo].writes_model:
+        counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
+    if any(REPERTOIRES[r].algorithm == algo and REPERTOIRES[r].snapshot == "at_b" for r in NAV_REPERTOIRES):
+        counts += [QD_SNAPSHOT] if QD_SNAPSHOT not in counts else []
+    return "--snapshots " + ",".join(str(n) for n in counts) if counts else ""
 
 
 def model_checks():
@@ -258,8 +263,8 @@ def forward_budget_args(wildcards):
 
 
 def repertoire_algo(repertoire):
-    """DA-QD@B is the DA-QD run; QD@B and QD@upper are the long omni QD run."""
-    return "daqd" if repertoire == "daqd" else "qd"
+    """The omni run a repertoire kind is read from (QD@B and QD@upper: the long QD run)."""
+    return REPERTOIRES[repertoire].algorithm
 
 
 def repertoire_run(wildcards):
@@ -267,7 +272,7 @@ def repertoire_run(wildcards):
 
 
 def repertoire_snapshot(wildcards):
-    return f":{QD_SNAPSHOT}" if wildcards.repertoire == "qd" else ""
+    return f":{QD_SNAPSHOT}" if REPERTOIRES[wildcards.repertoire].snapshot == "at_b" else ""
 
 
 MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]

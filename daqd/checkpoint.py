@@ -36,8 +36,11 @@ last checkpoint into the store's next rows; (2) replace the main file. The
 ``os.replace`` of (2) commits: a crash before it leaves the previous main file,
 which names only rows written before; the rows beyond are ignored on load and
 overwritten by the next checkpoint, and the store's HDF5 structure is never
-written after its creation, so no crash can damage it. A checkpoint costs the new
-episodes plus the main file, whatever the run's length.
+written after its creation, so no crash can damage it. A write that fails (a full
+disk: an ``OSError`` naming the file, from Python, never from inside HDF5) commits
+nothing either: the previous checkpoint stays whole, the episodes not stored stay in
+the journal, and the next save retries them. A checkpoint costs the new episodes plus
+the main file, whatever the run's length.
 
 Loading reads the main file, checks its keys, reads the newest committed episodes
 that refill the ring (``ceil(size / T)`` rows), checks their checksums (genotype,

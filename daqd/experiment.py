@@ -3,7 +3,10 @@
 Adds to the bare loop what a long run needs: a typed stage config, periodic
 checkpoints beside the output (a killed run started again with the same
 arguments continues from its last checkpoint and ends with the same bytes),
-progress, and the run file (and, for DA-QD, the dynamics-model file).
+progress, and the run file (and, for DA-QD, the dynamics-model file). A checkpoint
+that cannot be written is said in one line and the run goes on; the finished run is
+checkpointed before its files are written, and the checkpoint removed only once they
+all are, so a failed final write is redone from the finished run.
 """
 
 from __future__ import annotations
@@ -85,11 +88,21 @@ def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, 
     )
 
 
-def _save_checkpoint(ckpt, run: Discovery) -> None:
-    ckpt.save(run, run.model_snapshots)
+def _save_checkpoint(ckpt, run: Discovery) -> bool:
+    """Checkpoint ``run``; False, said in one line, when a file cannot be written (a
+    full disk): the run goes on in memory, the previous checkpoint stays as it was (a
+    save commits nothing until its main file is in place) and the next save retries."""
+    try:
+        ckpt.save(run, run.model_snapshots)
+    except OSError as e:
+        log.warning("no checkpoint at %d evaluations: %s: %s; the run goes on, %s", run.n_evals,
+                    e.filename or ckpt.path, e.strerror or e,
+                    "the previous checkpoint stays" if ckpt.path.exists() else "without one")
+        return False
     info = ckpt.last_save
     log.debug("checkpoint at %d evaluations: %.2f s, %d new episodes, %d + %d bytes", run.n_evals,
               info["seconds"], info["episodes"], info["main_bytes"], info["store_bytes"])
+    return True
 
 
 def _load_checkpoint(ckpt, run: Discovery) -> None:
@@ -146,9 +159,11 @@ def discover(
         _load_checkpoint(ckpt, run)
         bar = _progress(progress, budget, run.n_evals, algo)
         last_ckpt = last_log = time.monotonic()
+        unsaved = False  # steps since the checkpoint the run was saved to or resumed from
         while not run.finished:
             before = run.n_evals
             row = run.step()
+            unsaved = True
             bar.update(run.n_evals - before)
             bar.set_postfix(_postfix(row, algo), refresh=False)
             if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
@@ -156,13 +171,18 @@ def discover(
                 log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
                 last_log = time.monotonic()
             if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
-                _save_checkpoint(ckpt, run)
+                unsaved = not _save_checkpoint(ckpt, run)
                 last_ckpt = time.monotonic()
         bar.close()
+        if unsaved:
+            # the finished run, so that a final write that fails (a full disk) is redone
+            # from here, not from up to checkpoint_every_s of compute earlier
+            _save_checkpoint(ckpt, run)
 
     write_run(out, run, config, budget_from=budget_from)
     if model_out is not None:
         write_model(model_out, surrogate, config, seed, run.model_snapshots)
+    # only now: until every output is in place the checkpoint is the run's result
     ckpt.discard()
     return out
 

@@ -17,11 +17,14 @@ One exception: the episode store of an incremental checkpoint (:class:`RowFile`,
 used by ``daqd.checkpoint``) is created once, with preallocated contiguous datasets
 (still without timestamps), then written row by row in place, outside the HDF5
 library. It is never trusted alone: the checkpoint's atomically replaced main file
-says how many of its rows are committed, and their digests.
+says how many of its rows are committed, and their digests. Its creation, too, is
+HDF5 writing into memory (only what it writes: the metadata, a few KB, whatever the
+capacity) and Python writing the disk, atomically.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from dataclasses import dataclass, field
@@ -155,7 +158,9 @@ class RowFile:
     ``RowFile.create`` makes it once: each dataset ``(capacity, *row_shape)``,
     contiguous, its space allocated at creation and never filled (a sparse file:
     only written rows take disk space), no timestamps, root attributes as
-    :func:`write_file`'s. After that the HDF5 library never writes to it again:
+    :func:`write_file`'s; HDF5 builds it in memory and Python writes it, atomically
+    (a full disk: an ``OSError`` naming the file, nothing left behind). After that
+    the HDF5 library never writes to it:
     rows are written with positioned writes (``os.pwrite``) at the datasets'
     offsets, so an interrupted write can only leave undefined the bytes of the rows
     it was writing, never the file's structure nor other rows. Nothing says which
@@ -186,8 +191,8 @@ class RowFile:
         if fmt not in FORMAT_VERSIONS:
             raise ValueError(f"unknown daqd format {fmt!r}")
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with h5py.File(path, "w", libver=("earliest", "v110"), track_order=False) as f:
+        image = _SparseImage()
+        with h5py.File(image, "w", libver=("earliest", "v110"), track_order=False) as f:
             _write_root_attrs(f, fmt, attrs, config, seed)
             for name in sorted(datasets):
                 row_shape, dtype = datasets[name]
@@ -202,6 +207,7 @@ class RowFile:
                 space = h5py.h5s.create_simple((int(capacity), *row_shape))
                 h5py.h5d.create(parent.id, name.split("/")[-1].encode(), h5py.h5t.py_create(np.dtype(dtype)),
                                 space, dcpl=dcpl)
+        image.write_to(path)
         return cls(path, fmt, writable=True)
 
     def __enter__(self):
@@ -236,8 +242,11 @@ class RowFile:
                              f"not {rows.dtype} rows {rows.shape[1:]}")
         view = memoryview(np.ascontiguousarray(rows)).cast("B")
         done = 0
-        while done < size:
-            done += os.pwrite(self._fd, view[done:], offset + done)
+        try:
+            while done < size:
+                done += os.pwrite(self._fd, view[done:], offset + done)
+        except OSError as e:  # a full disk: say which file, as every other write does
+            raise atomic.cannot_write(e, self.path) from e
 
     def read_rows(self, name: str, start: int, stop: int) -> np.ndarray:
         offset, size, shape, dtype = self._span(name, start, stop)
@@ -249,6 +258,75 @@ class RowFile:
                 raise FormatError(f"{self.path}: truncated within /{name}")
             done += got
         return np.frombuffer(out, dtype).reshape(stop - start, *shape[1:])
+
+
+class _SparseImage(io.RawIOBase):
+    """A file object (h5py's ``fileobj`` driver) that keeps what HDF5 writes, in
+    order, and the size it gives the file, never the space it allocates but does not
+    write: a row file's image is its metadata, a few KB, at any capacity. HDF5
+    creating the file on disk itself could crash on a full disk; :meth:`write_to`
+    writes it with Python, where a full disk is an ordinary ``OSError``."""
+
+    def __init__(self):
+        super().__init__()
+        self._writes: list[tuple[int, bytes]] = []
+        self._pos = self._size = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        base = {os.SEEK_SET: 0, os.SEEK_CUR: self._pos, os.SEEK_END: self._size}[whence]
+        self._pos = base + offset
+        return self._pos
+
+    def tell(self) -> int:
+        return self._pos
+
+    def write(self, data) -> int:
+        data = bytes(data)
+        self._writes.append((self._pos, data))
+        self._pos += len(data)
+        self._size = max(self._size, self._pos)
+        return len(data)
+
+    def readinto(self, buffer) -> int:
+        view = memoryview(buffer).cast("B")
+        n = max(0, min(len(view), self._size - self._pos))
+        view[:n] = bytes(n)
+        for offset, data in self._writes:  # in order: a later write wins
+            lo, hi = max(offset, self._pos), min(offset + len(data), self._pos + n)
+            if lo < hi:
+                view[lo - self._pos : hi - self._pos] = data[lo - offset : hi - offset]
+        self._pos += n
+        return n
+
+    def truncate(self, size=None) -> int:
+        self._size = self._pos if size is None else int(size)
+        self._writes = [(o, d[: max(0, self._size - o)]) for o, d in self._writes if o < self._size]
+        return self._size
+
+    def flush(self) -> None:
+        pass
+
+    def write_to(self, path: Path) -> None:
+        """The file, atomically: sized (unwritten space stays a hole), then the writes."""
+        with atomic.replacing(path) as tmp:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            try:
+                os.ftruncate(fd, self._size)
+                for offset, data in self._writes:
+                    done = 0
+                    while done < len(data):
+                        done += os.pwrite(fd, data[done:], offset + done)
+            finally:
+                os.close(fd)
 
 
 def _read_tree(group: h5py.Group) -> dict:

@@ -1,17 +1,14 @@
 """Atomic writes (daqd.atomic, h5.write_file): whole files or none, even on a full disk."""
 
 import errno
-import json
-import shutil
-import subprocess
-import sys
-import textwrap
 
 import numpy as np
 import pytest
 
 from daqd import atomic, h5
 from daqd.cli import main
+
+from full_disk import FULL, on_a_full_disk as _on_a_full_disk
 
 
 def test_a_failed_write_keeps_the_previous_file_and_names_the_target(tmp_path):
@@ -63,42 +60,7 @@ def test_hdf5_files_are_built_in_memory_with_the_bytes_hdf5_writes(tmp_path):
     assert ours.read_bytes() == direct.read_bytes()
 
 
-# --- a full disk: a private tmpfs (a mount namespace of our own), where one can be made ----
-
-FULL = "/mnt"  # inside the private mount namespace only
-
-
-def _on_a_full_disk(code: str) -> dict:
-    """Run ``code`` in a child process in which FULL is a 64 KB tmpfs holding
-    ``old.csv`` and filled to the last byte; the child sets ``result`` (a dict),
-    returned with the child's exit status and what FULL holds afterwards."""
-    if shutil.which("unshare") is None:
-        pytest.skip("no unshare: cannot make a private tmpfs")
-    script = textwrap.dedent('''
-        import json, os, sys
-        sys.argv[1:] = []
-        with open("/mnt/old.csv", "w") as f:
-            f.write("old\\n")
-        fd = os.open("/mnt/filler", os.O_WRONLY | os.O_CREAT)
-        try:
-            while True:
-                os.write(fd, b"x" * 4096)
-        except OSError:
-            pass
-        os.close(fd)
-        result = {}
-    ''') + textwrap.dedent(code) + textwrap.dedent('''
-        result["listing"] = sorted(os.listdir("/mnt"))
-        result["old"] = open("/mnt/old.csv").read()
-        print("RESULT " + json.dumps(result))
-    ''')
-    done = subprocess.run(["unshare", "-rm", "sh", "-c", f"mount -t tmpfs -o size=64k tmpfs {FULL} && exec \"$0\" -c \"$1\"",
-                           sys.executable, script], capture_output=True, text=True, timeout=300)
-    if "RESULT " not in done.stdout and ("mount" in done.stderr or "unshare" in done.stderr):
-        pytest.skip(f"cannot mount a private tmpfs here: {done.stderr.strip()[:200]}")
-    assert done.returncode == 0, done.stderr[-2000:]  # no crash
-    line = next(line for line in done.stdout.splitlines() if line.startswith("RESULT "))
-    return {**json.loads(line[len("RESULT "):]), "stderr": done.stderr}
+# --- a full disk (tests/full_disk.py) ------------------------------------------------
 
 
 def _assert_nothing_left(result, name):

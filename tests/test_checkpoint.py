@@ -548,3 +548,136 @@ def test_no_pickle_in_the_package():
     readers = [f"{p.relative_to(root)}:{i}" for p in root.rglob("*.py")
                for i, line in enumerate(p.read_text().splitlines(), 1) if "pickle.load" in line or "Unpickler" in line]
     assert readers == []
+
+
+# --- a full disk: a checkpoint that cannot be written costs nothing but itself ---------------
+
+
+def test_a_checkpoint_on_a_full_disk_fails_cleanly_and_keeps_the_previous_one():
+    from full_disk import on_a_full_disk
+
+    result = on_a_full_disk('''
+        import numpy as np
+        from daqd.checkpoint import Checkpoint
+        from daqd.hexapod.controller import targets_batch
+        from daqd.models.ensemble import EnsembleConfig
+        from daqd.models.surrogates import DynamicsSurrogate
+        from daqd.models.training import TrainingConfig
+        from daqd.qd.discovery import DiscoveryConfig
+        from daqd.tasks import get_task
+        from daqd.trajectory import STATE_DIM, Trajectory
+        from fakes import fake_run, fake_states
+
+        def robot(params):
+            params = np.asarray(params, float)
+            return Trajectory(fake_states(params), targets_batch(params))
+
+        def make():  # a replay buffer of whole episodes: a store to create and append to
+            sur = DynamicsSurrogate(get_task("omni"), np.zeros(STATE_DIM), EnsembleConfig(hidden=(8, 8)),
+                                    TrainingConfig(max_steps=2, batch_size=64), seed=0)
+            return fake_run("daqd", budget=40, surrogate=sur, evaluator=robot,
+                            cfg=DiscoveryConfig(init_batch=4, init_threshold=100))
+
+        def attempt(ckpt, run):
+            try:
+                ckpt.save(run, {})
+                return "saved"
+            except OSError as e:
+                return f"{e.filename}: {e.strerror}"
+
+        run = make()
+        ckpt = Checkpoint("/mnt/r.ckpt.h5", {"test": 1})
+        ckpt.attach(run)
+        run.step()
+        result["create"] = attempt(ckpt, run)  # the store, created on a full disk
+        result["after_create"] = sorted(os.listdir("/mnt"))
+        os.remove("/mnt/filler")
+        result["retry"] = attempt(ckpt, run)  # the same checkpoint, once there is room
+        result["committed"] = run.n_evals
+        fill()
+        run.step()
+        result["append"] = attempt(ckpt, run)  # new episodes, then the main file: no room for either
+        os.remove("/mnt/filler")
+        again = make()
+        state, _ = Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).load()
+        again.load_state(state)
+        result["loaded"] = again.n_evals
+        result["after"] = attempt(ckpt, run)  # and the run goes on being checkpointed
+        state, _ = Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).load()
+        result["loaded_after"] = int(state["counters"][1])
+        result["n_evals"] = run.n_evals
+    ''', size="2m")
+    assert result["create"] == "/mnt/r.ckpt.episodes.h5: cannot write the file: No space left on device", result
+    assert result["after_create"] == ["filler", "old.csv"]  # no temporary, no half store
+    assert result["retry"] == "saved"
+    assert result["append"].startswith("/mnt/r.ckpt") and "No space left on device" in result["append"], result
+    assert result["loaded"] == result["committed"] == 4  # the previous checkpoint, whole
+    assert result["after"] == "saved" and result["loaded_after"] == result["n_evals"] == 8
+    assert result["listing"] == ["old.csv", "r.ckpt.episodes.h5", "r.ckpt.h5"]
+
+
+def test_a_run_whose_checkpoints_fail_goes_on_and_resumes_identically(tmp_path, monkeypatch, caplog):
+    import errno
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "killed").mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5")
+    out = tmp_path / "killed" / "run.h5"
+    real, calls = h5.RowFile.write_rows, []
+
+    def full(self, name, start, rows):  # the first two checkpoints' appends find the disk full
+        calls.append(name)
+        if len(calls) <= 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        return real(self, name, start, rows)
+
+    monkeypatch.setattr(h5.RowFile, "write_rows", full)
+    with caplog.at_level(logging.WARNING), pytest.raises(Crash):
+        _discover(monkeypatch, out, crash_after=250)
+    failed = [r.getMessage() for r in caplog.records if "no checkpoint" in r.getMessage()]
+    assert len(failed) == 2 and all(str(checkpoint.store_path(checkpoint_path(out))) in m for m in failed), failed
+    assert "the run goes on" in failed[0]
+    assert h5.read_file(checkpoint_path(out), "daqd.checkpoint").attrs["n_evals"] > 100  # later ones were written
+    with caplog.at_level(logging.INFO):
+        _discover(monkeypatch, out)
+    assert "resumed" in caplog.text
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("failing", ["write_run", "write_model"])
+def test_a_failed_final_write_resumes_from_the_finished_run_without_evaluating(tmp_path, monkeypatch, failing):
+    import errno
+
+    import daqd.experiment
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "failed").mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5")
+    out = tmp_path / "failed" / "run.h5"
+
+    def full(path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    with monkeypatch.context() as m:
+        m.setattr(daqd.experiment, failing, full)
+        with pytest.raises(OSError, match="No space left"):  # only checkpoint_every_s=inf: no periodic one
+            discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+                     progress=False, checkpoint_every_s=float("inf"))
+    ckpt = checkpoint_path(out)
+    assert h5.read_file(ckpt, "daqd.checkpoint").attrs["n_evals"] == 400  # the finished run
+    evaluated = []
+    import daqd.hexapod.evaluator
+
+    class Counting(fake_evaluator_class()):
+        def evaluate(self, params):
+            evaluated.append(len(params))
+            return super().evaluate(params)
+
+    monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", Counting)
+    discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+             progress=False, checkpoint_every_s=float("inf"))
+    assert evaluated == []
+    assert not ckpt.exists() and not checkpoint.store_path(ckpt).exists()
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "failed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name

@@ -21,7 +21,7 @@ from daqd.hexapod.controller import N_PARAMS
 from daqd.hexapod.sim import SimConfig
 from daqd.models.config import DirectConfig, EnsembleConfig, InvariantConfig, TrainingConfig
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
-from daqd.qd.discovery import EXTRA_COLUMNS, DiscoveryConfig
+from daqd.qd.discovery import DiscoveryConfig, archive_columns
 from daqd.qd.emitters import ImaginationEmitter, IsoLineEmitter, RandomEmitter
 from daqd.qd.grid import GridArchive, GridConfig
 
@@ -73,11 +73,11 @@ class Algorithm:
 
 
 def unstructured_archive(task, typed):
-    return UnstructuredArchive.from_config(typed["archive"], task.descriptor_dim, N_PARAMS, extra=EXTRA_COLUMNS)
+    return UnstructuredArchive.from_config(typed["archive"], task.descriptor_dim, N_PARAMS, extra=archive_columns(task))
 
 
 def grid_archive(task, typed):
-    return GridArchive.for_task(task, typed["grid"], N_PARAMS, extra=EXTRA_COLUMNS)
+    return GridArchive.for_task(task, typed["grid"], N_PARAMS, extra=archive_columns(task))
 
 
 def random_emitter(typed, surrogate):

@@ -4,10 +4,11 @@ A checkpoint of run file ``OUT`` is two files beside it, both format ``daqd.chec
 
 ``OUT.stem + ".ckpt.h5"`` (the *main file*)
     the run's state without the replay ring: archive, counters, random streams,
-    metrics, snapshots, predictions, model and optimiser weights, surrogate
-    counters (the replay buffer taken *by reference*: its counters only), the model
-    snapshots taken so far (for ``--model-out``), and which rows of the store are
-    committed, with the SHA-256 of each batch's row checksums. No pickle: the state
+    metrics, snapshots, predictions, the emitter's state, model and optimiser
+    weights, surrogate counters (the surrogate's ``episode_buffer`` taken *by
+    reference*: its counters only), the model snapshots taken so far (for
+    ``--model-out``), and which rows of the store are committed, with the SHA-256
+    of each batch's row checksums and the transitions the ring held. No pickle: the state
     is stored as data (:func:`encode_state`), every array a dataset under
     ``/state`` at its path in the state (``/state/run/archive/fitness``), and
     ``/state_spec``, a JSON description of every node (type; the value of each
@@ -23,9 +24,10 @@ A checkpoint of run file ``OUT`` is two files beside it, both format ``daqd.chec
 ``OUT.stem + ".ckpt.episodes.h5"`` (the *store*, an ``h5.RowFile``)
     every real episode once, in evaluation order: ``/episodes/genotypes`` (N, 36)
     float64, ``/episodes/states`` (N, T+1, 48) float32 (as the ring holds them),
-    ``/episodes/action_row`` (N,) int64: -1 where the actions are the controller's
-    joint targets of the genotype (``controller.targets_batch``, bit for bit in
-    float32: checked when written), else a row of ``/episodes/actions`` (M, T, 18);
+    ``/episodes/action_row`` (N,) int64: -1 where the actions are those the
+    surrogate derives from the genotype (``Surrogate.episode_actions``: for the
+    hexapod the controller's joint targets, bit for bit in float32, checked when
+    written), else a row of ``/episodes/actions`` (M, T, 18);
     ``/episodes/crc32`` (N,) uint32, of each row's genotype, states and actions.
     Created at the first checkpoint with room for ``budget`` episodes, allocated but
     never filled (a sparse file: ~58 KB on disk per episode written), then written
@@ -46,9 +48,11 @@ Loading reads the main file, checks its keys, reads the newest committed episode
 that refill the ring (``ceil(size / T)`` rows), checks their checksums (genotype,
 states and the actions as the ring held them, derived ones included: a machine
 that cannot reproduce them refuses instead of diverging; the checksums in turn
-against the main file's digests), and rebuilds the ring
-(``ReplayBuffer.from_state``): the same transitions in the same order, so the
-resumed run draws the same samples. Whatever cannot be loaded is ignored with a
+against the main file's digests), and hands them to the run's ``load_state``, whose
+surrogate rebuilds the ring (``ReplayBuffer.from_state``): the same transitions in
+the same order, so the resumed run draws the same samples. The checkpoint knows
+the run only through the loop's ``state``/``load_state`` and the surrogate's
+``episode_buffer``/``episode_actions`` (``daqd.qd.protocols.Surrogate``). Whatever cannot be loaded is ignored with a
 warning, and the run starts afresh.
 """
 
@@ -369,19 +373,11 @@ def state_digest(spec: dict, data) -> str:
 # -- episodes ---------------------------------------------------------------------
 
 
-def derived_actions(genotypes: np.ndarray, steps: int) -> np.ndarray | None:
-    """The actions a real episode of each genotype commands, as the replay ring
-    holds them (float32 joint targets, ``steps`` control steps), or None when the
-    genotypes are no controller parameters."""
-    from daqd.hexapod.controller import targets_batch
-
-    try:
-        full = targets_batch(np.asarray(genotypes, np.float64))
-    except ValueError:
-        return None
-    if full.shape[1] < steps:
-        return None
-    return full[:, :steps].astype(np.float32)
+def _derived_actions(surrogate, genotypes: np.ndarray, steps: int) -> np.ndarray | None:
+    """The actions the surrogate derives for real episodes of ``genotypes`` (as its
+    episode buffer holds them), or None."""
+    derive = getattr(surrogate, "episode_actions", None)
+    return None if derive is None else derive(genotypes, steps)
 
 
 def _bitwise_equal_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -402,17 +398,9 @@ def _batch_digest(crc: np.ndarray) -> bytes:
 
 
 def replay_buffer(run):
-    """The run's replay buffer, if its surrogate learns from one."""
-    from daqd.models.replay import ReplayBuffer
-
-    buffer = getattr(run.surrogate, "buffer", None)
-    return buffer if isinstance(buffer, ReplayBuffer) else None
-
-
-def _replay_header(state: dict) -> dict | None:
-    surrogate = state.get("surrogate")
-    replay = surrogate.get("replay") if isinstance(surrogate, dict) else None
-    return replay if isinstance(replay, dict) and "states" not in replay else None
+    """The episode buffer the run's surrogate learns from (``Surrogate.episode_buffer``), if any."""
+    episodes = getattr(run.surrogate, "episode_buffer", None)
+    return None if episodes is None else episodes()
 
 
 class CheckpointError(ValueError):
@@ -475,7 +463,7 @@ class Checkpoint:
                     raise CheckpointError(f"{self.store_path} is not the episode store of {self.path}")
                 start, crcs = rows, []
                 for batch in journal:
-                    rows, action_rows = self._append(store, batch, rows, action_rows, steps, crcs)
+                    rows, action_rows = self._append(store, batch, rows, action_rows, steps, crcs, run.surrogate)
             batches.append((start, rows, _batch_digest(np.concatenate(crcs))))
         with buffer.by_reference() if buffer is not None else contextlib.nullcontext():
             state = run.state()
@@ -486,6 +474,8 @@ class Checkpoint:
             # what load() trusts: inside the checksum (the attributes below are for readers)
             "episodes": {
                 "rows": rows, "action_rows": action_rows, "steps": steps, "store_id": store_id,
+                # the transitions the ring held: the newest stored episodes that refill it
+                "ring": 0 if buffer is None else len(buffer),
                 "batch_start": b[:, 0].copy(),
                 "batch_stop": b[:, 1].copy(),
                 "batch_sha256": np.frombuffer(b"".join(x[2] for x in batches), np.uint8).reshape(-1, 32),
@@ -531,7 +521,7 @@ class Checkpoint:
                                  config=self.config, seed=run.seed)
 
     @staticmethod
-    def _append(store: h5.RowFile, batch: dict, rows: int, action_rows: int, steps: int, crcs: list):
+    def _append(store: h5.RowFile, batch: dict, rows: int, action_rows: int, steps: int, crcs: list, surrogate):
         g, s, a = batch["genotypes"], batch["states"], batch["actions"]
         n, t = a.shape[:2]
         if t != steps:
@@ -539,7 +529,7 @@ class Checkpoint:
         if rows + n > store.capacity("episodes/states"):
             raise ValueError(f"{store.path} holds {store.capacity('episodes/states')} episodes (the budget), "
                              f"not {rows + n}")
-        derived = derived_actions(g, t)
+        derived = _derived_actions(surrogate, g, t)
         if derived is None or derived.shape != a.shape:
             same = np.zeros(n, bool)
         else:
@@ -564,9 +554,21 @@ class Checkpoint:
 
     # -- loading --------------------------------------------------------------------
 
-    def load(self) -> tuple[dict, dict] | None:
-        """``(run state, model snapshots)`` of the checkpoint, or None (logged) when
-        there is none, or it is unreadable, or it belongs to other arguments or code."""
+    def restore(self, run) -> bool:
+        """Continue ``run`` (a new run of these arguments) from the checkpoint, model
+        snapshots included; False (logged) when there is none to continue from."""
+        loaded = self.load(run.surrogate)
+        if loaded is None:
+            return False
+        state, run.model_snapshots, episodes = loaded
+        run.load_state(state, episodes=episodes)
+        return True
+
+    def load(self, surrogate=None) -> tuple[dict, dict, dict | None] | None:
+        """``(run state, model snapshots, episodes)`` of the checkpoint, or None (logged)
+        when there is none, or it is unreadable, or it belongs to other arguments or
+        code. ``episodes`` ({states, actions}, or None without a ring) refill the
+        episode buffer of ``surrogate``, which derives the actions not stored."""
         if not self.path.exists():
             return None
         try:
@@ -579,7 +581,7 @@ class Checkpoint:
             log.warning("checkpoint %s %s; starting afresh", self.path, why)
             return None
         try:
-            return self._load(content)
+            return self._load(content, surrogate)
         except Exception as e:  # noqa: BLE001 - any failure: start afresh, say why
             log.warning("ignoring unreadable checkpoint %s: %s: %s; starting afresh", self.path, type(e).__name__, e)
             self._forget()
@@ -603,21 +605,21 @@ class Checkpoint:
                 f"this is daqd {self.code['daqd_version']}, sources {self.code['source_hash'][:12]})")
         return " and ".join(reasons) or None
 
-    def _load(self, content) -> tuple[dict, dict]:
+    def _load(self, content, surrogate) -> tuple[dict, dict, dict | None]:
         saved = _verified_state(content)
         state, model_snapshots, meta = saved["run"], saved["model_snapshots"], saved["episodes"]
-        rows, action_rows, steps, store_id = (meta[k] for k in ("rows", "action_rows", "steps", "store_id"))
+        rows, action_rows, steps, store_id, ring = (meta[k] for k in ("rows", "action_rows", "steps", "store_id", "ring"))
         batches = [(int(a), int(b), bytes(d)) for a, b, d in
                    zip(meta["batch_start"], meta["batch_stop"], np.asarray(meta["batch_sha256"], np.uint8))]
-        header = _replay_header(state)
-        if header is not None and int(header["size"]):
+        episodes = None
+        if ring:
             with h5.RowFile(self.store_path, FORMAT) as store:
                 if store.attrs.get("store_id") != store_id:
                     raise CheckpointError(f"{self.store_path} is not the episode store of {self.path}")
-                header["episodes"] = _read_episodes(store, rows, int(header["size"]), steps, batches)
+                episodes = _read_episodes(store, rows, int(ring), steps, batches, surrogate)
         self.rows, self.action_rows, self.steps, self.batches = rows, action_rows, steps, batches
         self.store_id = store_id
-        return state, model_snapshots
+        return state, model_snapshots, episodes
 
 
 def _verified_state(content) -> dict:
@@ -649,7 +651,7 @@ def disk_bytes(path) -> int:
     return st.st_blocks * 512 if hasattr(st, "st_blocks") else st.st_size
 
 
-def _read_episodes(store: h5.RowFile, rows: int, need: int, steps, batches) -> dict:
+def _read_episodes(store: h5.RowFile, rows: int, need: int, steps, batches, surrogate) -> dict:
     """States and actions of the newest committed episodes holding ``need``
     transitions: each row's CRC-32 checked against the store's, whose every batch
     touched is checked against the digest in the main file."""
@@ -674,7 +676,7 @@ def _read_episodes(store: h5.RowFile, rows: int, need: int, steps, batches) -> d
         hi = min(rows, lo + _READ_ROWS)
         g = store.read_rows("episodes/genotypes", lo, hi)
         s = store.read_rows("episodes/states", lo, hi)
-        a = _actions(store, g, store.read_rows("episodes/action_row", lo, hi), steps)
+        a = _actions(store, g, store.read_rows("episodes/action_row", lo, hi), steps, surrogate)
         bad = np.flatnonzero(row_crc32(g, s, a) != crc[lo - first : hi - first])
         if len(bad):
             raise CheckpointError(
@@ -688,7 +690,7 @@ def _read_episodes(store: h5.RowFile, rows: int, need: int, steps, batches) -> d
     return {"states": states, "actions": actions}
 
 
-def _actions(store: h5.RowFile, genotypes, action_row, steps) -> np.ndarray:
+def _actions(store: h5.RowFile, genotypes, action_row, steps, surrogate) -> np.ndarray:
     """Actions of stored episodes: derived from the genotype, or read where stored."""
     stored = action_row >= 0
     n = len(genotypes)
@@ -699,9 +701,9 @@ def _actions(store: h5.RowFile, genotypes, action_row, steps) -> np.ndarray:
         out = np.empty((n, *block.shape[1:]), np.float32)
         out[stored] = block
     if not stored.all():
-        derived = derived_actions(genotypes[~stored], steps)
+        derived = _derived_actions(surrogate, genotypes[~stored], steps)
         if derived is None:
-            raise CheckpointError("stored genotypes are not controller parameters, yet their actions were not stored")
+            raise CheckpointError("actions were not stored, yet the run's surrogate does not derive them")
         if out is None:
             out = np.empty((n, *derived.shape[1:]), np.float32)
         out[~stored] = derived

@@ -109,13 +109,10 @@ def _load_checkpoint(ckpt, run: Discovery) -> None:
     """Resume ``run`` (and the model snapshots it took) from ``ckpt`` if it holds a
     checkpoint of these arguments and this code (else remove what is there). Then
     the run's replay buffer journals its episodes for the next checkpoints."""
-    loaded = ckpt.load()
-    if loaded is None:
-        ckpt.discard()
-    else:
-        state, run.model_snapshots = loaded
-        run.load_state(state)
+    if ckpt.restore(run):
         log.info("resumed from %s at %d evaluations", ckpt.path, run.n_evals)
+    else:
+        ckpt.discard()
     ckpt.attach(run)
 
 

@@ -61,6 +61,18 @@ def forward_fitness(states) -> np.ndarray:
     return np.asarray(states)[..., -1, POS.start]
 
 
+def final_outcome(states) -> np.ndarray:
+    """Final (x, y, yaw) of each trajectory: what navigation uses of a skill."""
+    final = np.asarray(states)[..., -1, :]
+    return np.stack([final[..., POS.start], final[..., POS.start + 1], final[..., ROTVEC.start + 2]], -1)
+
+
+def hexapod_columns(states) -> dict[str, np.ndarray]:
+    """The hexapod's per-skill columns: ``outcome``, its final (x, y, yaw), which
+    navigation plans with (the run file's ``/archive/outcome``)."""
+    return {"outcome": final_outcome(states)}
+
+
 @dataclass(frozen=True)
 class Task:
     name: str
@@ -78,9 +90,21 @@ class Task:
     #: metres per descriptor unit where the descriptor is the final (x, y) position (omni);
     #: None where it is not (a spread of positions then has no measure in l)
     position_scale: float | None = None
+    #: per-skill columns the archive keeps beside descriptor and fitness, (name, width)
+    #: in order: the loop stores them without knowing what they mean
+    columns: tuple[tuple[str, int], ...] = (("outcome", 3),)
+    #: states (..., T+1, 48) -> {name: (..., width)}, one entry per column
+    column_values: Callable[[np.ndarray], dict] = hexapod_columns
 
     def evaluate(self, states) -> tuple[np.ndarray, np.ndarray]:
         return self.descriptor(states), self.fitness(states)
+
+    def extra(self, states) -> dict[str, np.ndarray]:
+        """This task's columns of trajectories ``states``, checked against :attr:`columns`."""
+        values = self.column_values(states)
+        if list(values) != [name for name, _ in self.columns]:
+            raise ValueError(f"task {self.name!r}: columns {list(values)}, declared {[n for n, _ in self.columns]}")
+        return values
 
     def qd_score(self, fitness) -> float:
         f = np.asarray(fitness, float)
@@ -101,8 +125,3 @@ def get_task(name: str) -> Task:
     except KeyError:
         raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}") from None
 
-
-def final_outcome(states) -> np.ndarray:
-    """Final (x, y, yaw) of each trajectory: what navigation uses of a skill."""
-    final = np.asarray(states)[..., -1, :]
-    return np.stack([final[..., POS.start], final[..., POS.start + 1], final[..., ROTVEC.start + 2]], -1)

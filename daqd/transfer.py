@@ -26,7 +26,7 @@ from daqd import h5
 from daqd.algorithms import get_algorithm, typed_sections
 from daqd.config import require
 from daqd.qd.discovery import Discovery, archive_arrays
-from daqd.tasks import final_outcome, get_task
+from daqd.tasks import get_task
 from daqd.trajectory import Trajectory
 
 TASK = "forward"
@@ -125,7 +125,7 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
     real_desc, real_fit = task.evaluate(traj.states)
     real = qd.make_archive(task, typed)
     real.add(imagined_archive["genotypes"], real_desc, real_fit,
-             extra={"outcome": final_outcome(traj.states), "disagreement": imagined_archive["disagreement"][:, None]})
+             extra={**task.extra(traj.states), "disagreement": imagined_archive["disagreement"][:, None]})
     real_archive = archive_arrays(real)
 
     # 3. zero- and few-shot selection by lowest disagreement; the chosen skills

@@ -70,10 +70,16 @@ class PerfectSurrogate:
     def state(self):
         return {"rng": self.rng.bit_generator.state, "observed": self.observed, "trainings": list(self.trainings)}
 
-    def load_state(self, state):
+    def load_state(self, state, episodes=None):
         self.rng.bit_generator.state = state["rng"]
         self.observed = state["observed"]
         self.trainings = list(state["trainings"])
+
+    def episode_buffer(self):
+        return None
+
+    def episode_actions(self, genotypes, steps):
+        return None
 
     def model_state(self):
         return {"observed": np.int64(self.observed)}

@@ -76,12 +76,10 @@ def assert_same_run(a, b):
 
 def resume(path, config=None, **kw):
     ckpt = Checkpoint(path, config or {"test": 1})
-    loaded = ckpt.load()
-    assert loaded is not None
     run = make_run(**kw)
-    run.load_state(loaded[0])
+    assert ckpt.restore(run)
     ckpt.attach(run)
-    return run, ckpt, loaded[1]
+    return run, ckpt, run.model_snapshots
 
 
 # --- the ring and the resume -------------------------------------------------------
@@ -92,7 +90,9 @@ def test_rebuilt_ring_equals_the_original_after_wraparound(tmp_path):
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(1000)
     buf.keep_journal()
-    run = SimpleNamespace(surrogate=SimpleNamespace(buffer=buf), seed=0, n_evals=0, budget=20,
+    surrogate = SimpleNamespace(episode_buffer=lambda: buf,
+                                episode_actions=lambda g, steps: targets_batch(g)[:, :steps].astype(np.float32))
+    run = SimpleNamespace(surrogate=surrogate, seed=0, n_evals=0, budget=20,
                           state=lambda: {"surrogate": {"replay": buf.state()}})
     ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
     for n in (2, 1, 3, 1, 2):
@@ -102,8 +102,8 @@ def test_rebuilt_ring_equals_the_original_after_wraparound(tmp_path):
         buf.add_episodes(g, rng.normal(size=(n, T + 1, STATE_DIM)), actions)
         ckpt.save(run, {})
     assert buf.transitions_seen == 9 * T and len(buf) == 1000
-    state, _ = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1}).load()
-    again = ReplayBuffer.from_state(state["surrogate"]["replay"])
+    state, _, episodes = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1}).load(surrogate)
+    again = ReplayBuffer.from_state({**state["surrogate"]["replay"], "episodes": episodes})
     assert again.transitions_seen == buf.transitions_seen and len(again) == len(buf)
     for x, y in zip(again.arrays(), buf.arrays()):
         assert x.dtype == y.dtype == np.float32
@@ -356,7 +356,7 @@ def test_a_damaged_store_is_refused(tmp_path, caplog, damage, message):
         index = (rows - 2,) + (0,) * (ds.ndim - 1)  # a row that refills the ring
         ds[index] = ds[index] * 0.5 if damage == "genotypes" else ds[index] + 1  # genotypes stay in [0, 1]
     with caplog.at_level(logging.WARNING):
-        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
+        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load(make_run().surrogate) is None
     assert message in caplog.text
 
 
@@ -599,12 +599,12 @@ def test_a_checkpoint_on_a_full_disk_fails_cleanly_and_keeps_the_previous_one():
         result["append"] = attempt(ckpt, run)  # new episodes, then the main file: no room for either
         os.remove("/mnt/filler")
         again = make()
-        state, _ = Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).load()
-        again.load_state(state)
+        assert Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).restore(again)
         result["loaded"] = again.n_evals
         result["after"] = attempt(ckpt, run)  # and the run goes on being checkpointed
-        state, _ = Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).load()
-        result["loaded_after"] = int(state["counters"][1])
+        again = make()
+        assert Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).restore(again)
+        result["loaded_after"] = again.n_evals
         result["n_evals"] = run.n_evals
     ''', size="2m")
     assert result["create"] == "/mnt/r.ckpt.episodes.h5: cannot write the file: No space left on device", result

@@ -150,12 +150,12 @@ def run(episodes: int = EPISODES, new_evals: int = NEW_EVALS, directory=None, se
         main_bytes, store_bytes = saved["main_bytes"], saved["store_bytes"]
 
         t0 = time.perf_counter()
-        loaded = Checkpoint(tmp / "run.ckpt.h5", config).load()
+        loaded = Checkpoint(tmp / "run.ckpt.h5", config).load(sur)
         if loaded is None:
             raise RuntimeError("the benchmark's checkpoint did not load")
         from daqd.models.replay import ReplayBuffer
 
-        ring = ReplayBuffer.from_state(loaded[0]["surrogate"]["replay"])
+        ring = ReplayBuffer.from_state({**loaded[0]["surrogate"]["replay"], "episodes": loaded[2]})
         load_seconds = time.perf_counter() - t0
         if len(ring) != len(sur.buffer) or not np.array_equal(ring.arrays()[0][-1000:], sur.buffer.arrays()[0][-1000:]):
             raise RuntimeError("the reloaded replay ring differs")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from daqd.hexapod.controller import targets_batch
 from daqd.models.direct import DirectConfig, DirectModel
 from daqd.models.ensemble import EnsembleConfig, ProbabilisticEnsemble, config_state
 from daqd.models.imagination import aggregate, disagreement, imagine
@@ -188,13 +189,29 @@ class DynamicsSurrogate:
             "start_state": self.start_state.copy(),
         }
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict, episodes: dict | None = None) -> None:
         self.model.load_state(state["model"])
         load_optimizer_state(self.optimizer, state["optimizer"])
-        self.buffer = ReplayBuffer.from_state(state["replay"])
+        replay = state["replay"] if episodes is None else {**state["replay"], "episodes": episodes}
+        self.buffer = ReplayBuffer.from_state(replay)
         self.rng = rng_from_state(state["rng"])
         self.evals_since_train = int(state["evals_since_train"])
         self.log.load_state(state["history"])
+
+    def episode_buffer(self) -> ReplayBuffer:
+        return self.buffer
+
+    def episode_actions(self, genotypes, steps: int) -> np.ndarray | None:
+        """The open-loop controller's joint targets, in float32 as the buffer holds
+        them (what imagination commands too); None for genotypes that are no
+        controller parameters."""
+        try:
+            full = targets_batch(np.asarray(genotypes, np.float64))
+        except ValueError:
+            return None
+        if full.shape[1] < steps:
+            return None
+        return full[:, :steps].astype(np.float32)
 
     def summary(self) -> dict:
         return {
@@ -255,12 +272,18 @@ class DirectSurrogate:
             "history": self.log.state(),
         }
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict, episodes: dict | None = None) -> None:
         self.model.load_state(state["model"])
         self.rng = rng_from_state(state["rng"])
         self.evals_since_train = int(state["evals_since_train"])
         self.evals_seen = int(state["evals_seen"])
         self.log.load_state(state["history"])
+
+    def episode_buffer(self) -> None:
+        return None  # it learns from the archive, which the run's state holds
+
+    def episode_actions(self, genotypes, steps: int) -> None:
+        return None
 
     def summary(self) -> dict:
         return {

@@ -37,11 +37,17 @@ from daqd.qd.emitters import SOURCES, Emitter, Proposal, RandomEmitter
 from daqd.qd.metrics import repertoire_stats
 from daqd.qd.protocols import Archive, Surrogate
 from daqd.rng import generator, rng_from_state, rng_state
-from daqd.tasks import Task, final_outcome
+from daqd.tasks import Task
 from daqd.trajectory import Trajectory
 
-#: per-entry columns carried by every discovery archive beside genotype, descriptor, fitness
-EXTRA_COLUMNS = {"outcome": 3, "disagreement": 1}
+#: the loop's own per-entry column: the disagreement of the model that chose the skill
+LOOP_COLUMNS = {"disagreement": 1}
+
+
+def archive_columns(task: Task) -> dict[str, int]:
+    """Every per-entry column of a discovery archive beside genotype, descriptor and
+    fitness: the task's (the hexapod's ``outcome``), then the loop's."""
+    return {**dict(task.columns), **LOOP_COLUMNS}
 
 METRIC_COLUMNS = (
     "iteration", "n_evals", "n_model_evals", "size", "qd_score", "max_fitness",
@@ -162,7 +168,7 @@ class Discovery:
 
         traj = self.evaluate(proposal.genotypes)
         desc, fit = self.task.evaluate(traj.states)
-        extra = {"outcome": final_outcome(traj.states)}
+        extra = self.task.extra(traj.states)
         if proposal.predicted is not None:
             extra["disagreement"] = proposal.predicted["disagreement"][:, None]
         status = self._add(proposal.genotypes, desc, fit, extra)
@@ -293,7 +299,9 @@ class Discovery:
             "surrogate": None if self.surrogate is None else self.surrogate.state(),
         }
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict, episodes: dict | None = None) -> None:
+        """Continue from :meth:`state`; ``episodes`` for a surrogate whose episode
+        buffer the state holds by reference (``daqd.checkpoint``)."""
         self.archive = self.archive.restore(state["archive"])
         self.rng = rng_from_state(state["rng"])
         it, ne, nm, isz, fin = (int(v) for v in state["counters"])
@@ -311,7 +319,7 @@ class Discovery:
         }]
         self.trainings = [tuple(int(v) for v in row) for row in np.asarray(state["trainings"])]
         if self.surrogate is not None:
-            self.surrogate.load_state(state["surrogate"])
+            self.surrogate.load_state(state["surrogate"], episodes)
 
 
 def archive_arrays(archive: Archive) -> dict[str, np.ndarray]:

@@ -24,7 +24,8 @@ from daqd.trajectory import Trajectory
 @runtime_checkable
 class Archive(Protocol):
     """Entries of (genotype, descriptor, fitness) plus named per-entry ``extra``
-    float columns (``outcome`` (3), ``disagreement`` (1) in a discovery run).
+    float columns (in a discovery run the task's, then ``disagreement`` (1):
+    ``daqd.qd.discovery.archive_columns``).
 
     Rows never move: a new entry is appended, a replacing one takes its
     predecessor's row. Array properties are read-only views, valid until the
@@ -76,9 +77,23 @@ class Surrogate(Protocol):
         (the loop counts the training calls from these returns)."""
 
     def state(self) -> dict:
-        """Everything needed to resume bit for bit (picklable)."""
+        """Everything needed to resume bit for bit, as data (numbers, strings, arrays,
+        tensors, lists and dicts: ``daqd.checkpoint.encode_state``). While its
+        :meth:`episode_buffer` is taken ``by_reference``, that buffer's counters only."""
 
-    def load_state(self, state: dict) -> None: ...
+    def load_state(self, state: dict, episodes: dict | None = None) -> None:
+        """Continue from ``state``; ``episodes`` ({states, actions}, the newest stored
+        episodes, oldest first) refill an episode buffer whose state was taken by reference."""
+
+    def episode_buffer(self):
+        """The ``daqd.models.replay.ReplayBuffer`` of whole real episodes this surrogate
+        learns from, which a checkpoint stores incrementally, each episode once, instead
+        of in :meth:`state`; None when it keeps none."""
+
+    def episode_actions(self, genotypes: np.ndarray, steps: int) -> np.ndarray | None:
+        """The actions (B, steps, A) a real episode of each genotype commands, exactly as
+        the episode buffer holds them, when the genotype alone determines them; None
+        otherwise (a checkpoint then stores the actions instead of deriving them)."""
 
     def model_state(self) -> dict:
         """The fitted model alone, as arrays (a model file's ``/model``, its snapshots)."""

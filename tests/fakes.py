@@ -91,6 +91,35 @@ class PerfectSurrogate:
         return {"kind": "perfect", "architecture": {}, "trainings": len(self.trainings)}
 
 
+class CountingEmitter:
+    """A stateful emitter: its mutation strength follows what it was told (the skills
+    added so far), so that a run that lost its state on a resume breeds other offspring."""
+
+    def __init__(self):
+        self.tells = 0
+        self.added = 0
+        self.told = []  # (batch size, statuses' sum) of every tell
+
+    def ask(self, archive, n, rng):
+        from daqd.qd.emitters import Proposal
+        from daqd.qd.variation import emit
+
+        sigma = 0.005 * (1 + self.added % 7)
+        return Proposal(emit(archive.genotypes, n, rng, iso_sigma=sigma, line_sigma=0.2), "variation")
+
+    def tell(self, archive, proposal, descriptors, fitness, status):
+        assert len(proposal) == len(descriptors) == len(fitness) == len(status)
+        self.tells += 1
+        self.added += int((status > 0).sum())
+        self.told.append((len(status), int(status.sum())))
+
+    def state(self):
+        return {"counts": np.array([self.tells, self.added], np.int64)}
+
+    def load_state(self, state):
+        self.tells, self.added = (int(v) for v in state["counts"])
+
+
 def fake_run(algo="qd", budget=1500, seed=0, snapshots=(), cfg=None, surrogate=None, evaluator=None, task="omni",
              archive=None):
     """A discovery run of registry entry ``algo`` on the fake robot, with the

@@ -681,3 +681,43 @@ def test_a_failed_final_write_resumes_from_the_finished_run_without_evaluating(t
     assert not ckpt.exists() and not checkpoint.store_path(ckpt).exists()
     for name in ("run.h5", "model.h5"):
         assert (tmp_path / "failed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+# --- the emitter's state is the loop's ------------------------------------------------------
+
+
+def test_a_stateful_emitter_survives_a_kill_and_the_run_ends_identical(tmp_path, monkeypatch):
+    import dataclasses
+
+    import daqd.qd.emitters
+    from daqd.algorithms import ALGORITHMS
+
+    from fakes import CountingEmitter
+
+    made = []
+
+    def counting(typed, surrogate):
+        made.append(CountingEmitter())
+        return made[-1]
+
+    monkeypatch.setitem(ALGORITHMS, "qd", dataclasses.replace(ALGORITHMS["qd"], make_emitter=counting))
+    for name in ("whole", "killed", "forgetful"):
+        (tmp_path / name).mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5", algo="qd")
+    whole = made[-1]
+    assert whole.tells > 4
+
+    for name in ("killed", "forgetful"):
+        out = tmp_path / name / "run.h5"
+        with pytest.raises(Crash):
+            _discover(monkeypatch, out, crash_after=250, algo="qd")
+        tells, _ = h5.read_file(checkpoint_path(out), "daqd.checkpoint").data["state"]["run"]["emitter"]["counts"]
+        assert 0 < tells < whole.tells  # in the checkpoint, as data
+        if name == "forgetful":  # the control: an emitter whose state is not restored breeds another run
+            monkeypatch.setattr(CountingEmitter, "load_state", lambda self, state: None)
+        _discover(monkeypatch, out, algo="qd")
+        if name == "killed":
+            assert (made[-1].tells, made[-1].added) == (whole.tells, whole.added)
+            assert out.read_bytes() == (tmp_path / "whole" / "run.h5").read_bytes()
+        else:
+            assert out.read_bytes() != (tmp_path / "whole" / "run.h5").read_bytes()

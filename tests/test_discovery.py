@@ -9,7 +9,7 @@ from daqd.qd.emitters import SOURCES, IsoLineEmitter
 from daqd.qd.archive import UnstructuredArchive
 from daqd.tasks import get_task
 
-from fakes import FakeEvaluator, PerfectSurrogate, fake_run
+from fakes import CountingEmitter, FakeEvaluator, PerfectSurrogate, fake_run
 
 OMNI = get_task("omni")
 
@@ -268,10 +268,14 @@ def test_every_part_keeps_its_contract():
     """The registry's archives and the test fakes have what the protocols declare."""
     from daqd.qd.protocols import Archive, Surrogate, missing_members
 
+    from daqd.qd.emitters import Emitter
+
     for algo in ALGORITHMS:
         run = make(algo, budget=10)
         assert missing_members(run.archive, Archive) == [], algo
+        assert missing_members(run.emitter, Emitter) == [] == missing_members(run.init_emitter, Emitter), algo
     assert missing_members(PerfectSurrogate(OMNI), Surrogate) == []
+    assert missing_members(CountingEmitter(), Emitter) == []
 
     class Incomplete:
         def predict(self, genotypes): ...
@@ -289,3 +293,16 @@ def test_map_elites_keeps_one_elite_per_cell():
     assert run.archive.cells == 20
     qd = run_all(make("random", budget=3000))
     assert OMNI.qd_score(run.archive.fitness) > 0 and len(qd.archive) > 0
+
+
+def test_the_loop_tells_its_emitter_what_became_of_each_batch():
+    emitter = CountingEmitter()
+    run = make("qd", budget=1000)
+    run.emitter = emitter
+    run = run_all(run)
+    init = sum(1 for row in run.metrics if row[METRIC_COLUMNS.index("source")] == SOURCES.index("random"))
+    assert emitter.tells == len(run.metrics) - init > 0
+    evaluated = np.diff([0] + [row[METRIC_COLUMNS.index("n_evals")] for row in run.metrics])[init:]
+    assert [n for n, _ in emitter.told] == evaluated.tolist()  # the batch as evaluated, cut at the budget
+    assert 0 < emitter.added <= sum(n for n, _ in emitter.told)
+    assert run.state()["emitter"]["counts"].tolist() == [emitter.tells, emitter.added]

@@ -2,7 +2,8 @@
 names them: random, qd, mqd, daqd, map-elites).
 
 An iteration asks an emitter for genotypes, evaluates them for real, adds them
-to the archive, and lets the surrogate (if any) observe and train. The loop
+to the archive, tells the emitter what became of them, and lets the surrogate (if
+any) observe and train. The loop
 knows neither which emitter, nor which archive, nor which evaluator it calls
 (the simulator, or a frozen model in continual acquisition): the algorithms
 differ only in the parts they plug in.
@@ -138,6 +139,7 @@ class Discovery:
             raise ValueError("model snapshots need a surrogate")
         self.snapshot_at = tuple(sorted(set(self.snapshot_at)))
         self.rng = generator(self.seed, "loop")
+        # the loop's own and stateless: no state of it to checkpoint
         self.init_emitter = RandomEmitter(self.archive.genotypes.shape[1])
         self.imagined_size = 0
 
@@ -147,17 +149,17 @@ class Discovery:
         """Real evaluations left in the budget."""
         return self.budget - self.n_evals
 
-    def _ask(self, room: int) -> Proposal:
+    def _ask(self, room: int) -> tuple[Emitter, Proposal]:
         if len(self.archive) <= self.cfg.init_threshold:
-            return self.init_emitter.ask(self.archive, min(self.cfg.init_batch, room), self.rng)
-        return self.emitter.ask(self.archive, min(self.cfg.batch_size, room), self.rng)
+            return self.init_emitter, self.init_emitter.ask(self.archive, min(self.cfg.init_batch, room), self.rng)
+        return self.emitter, self.emitter.ask(self.archive, min(self.cfg.batch_size, room), self.rng)
 
     def step(self) -> dict:
         """Run one iteration; returns its metrics row."""
         room = self._room()
         # the model that proposes now is the one of the latest training call
         training_call = len(self.trainings) - 1
-        proposal = self._ask(room)
+        emitter, proposal = self._ask(room)
         self.n_model_evals += int(proposal.stats.get("model_evals", 0))
         if "imagined_size" in proposal.stats:
             self.imagined_size = int(proposal.stats["imagined_size"])
@@ -172,6 +174,7 @@ class Discovery:
         if proposal.predicted is not None:
             extra["disagreement"] = proposal.predicted["disagreement"][:, None]
         status = self._add(proposal.genotypes, desc, fit, extra)
+        emitter.tell(self.archive, proposal, desc, fit, status)
         self.n_evals += len(proposal)
         if proposal.predicted is not None:
             self._keep_predictions(proposal, desc, fit, status, training_call)
@@ -297,6 +300,7 @@ class Discovery:
             "predictions": self.predictions_table(),
             "trainings": np.asarray(self.trainings, np.int64).reshape(-1, 2),
             "surrogate": None if self.surrogate is None else self.surrogate.state(),
+            "emitter": self.emitter.state(),
         }
 
     def load_state(self, state: dict, episodes: dict | None = None) -> None:
@@ -320,6 +324,7 @@ class Discovery:
         self.trainings = [tuple(int(v) for v in row) for row in np.asarray(state["trainings"])]
         if self.surrogate is not None:
             self.surrogate.load_state(state["surrogate"], episodes)
+        self.emitter.load_state(state["emitter"])
 
 
 def archive_arrays(archive: Archive) -> dict[str, np.ndarray]:

@@ -1,13 +1,18 @@
 """Emitters: how a generation's genotypes are proposed.
 
-An emitter is built from its settings and holds no run state: ``ask`` takes the
-archive, the number of genotypes wanted and the loop's generator (QDax's
-explicit key, pyribs' ask), so the run's state stays in one place
-(:class:`daqd.qd.discovery.Discovery`) and resumes exactly.
-
-``ask`` returns a :class:`Proposal`: the genotypes, where they came from, and,
-when a model chose them, what the model predicted for each (descriptor,
-fitness, disagreement); the loop records those beside the real outcome.
+The loop drives an emitter as pyribs' ask/tell and QDax's emit -> score -> add ->
+``state_update``: ``ask`` takes the archive, the number of genotypes wanted and the
+loop's generator (QDax's explicit key), and returns a :class:`Proposal`: the
+genotypes, where they came from, and, when a model chose them, what the model
+predicted for each (descriptor, fitness, disagreement), which the loop records
+beside the real outcome. Once the archive has taken the evaluated batch the loop
+calls ``tell`` with what became of each genotype (descriptor, fitness, status),
+which a stateful emitter (CMA-ME's, adapting its search distribution) learns from.
+Whatever an emitter keeps between generations it gives to the loop's state through
+``state``/``load_state`` (data only: ``daqd.checkpoint.encode_state``), so that a
+run resumed from a checkpoint breeds exactly what the uninterrupted run would.
+The emitters here keep nothing (their state is empty): all their randomness is
+the loop's generator.
 """
 
 from __future__ import annotations
@@ -51,9 +56,36 @@ class Emitter(Protocol):
         """Propose up to ``n`` genotypes for real evaluation (an imagination
         emitter may propose more or fewer: the loop cuts to the room left)."""
 
+    def tell(self, archive, proposal: Proposal, descriptors: np.ndarray, fitness: np.ndarray,
+             status: np.ndarray) -> None:
+        """What became of ``proposal`` (as evaluated: cut to the room left) once
+        ``archive`` took it: real descriptors (B, D), fitness (B,) and the archive's
+        int8 statuses (0 rejected, 1 added, 2 replaced), in the proposal's order."""
+
+    def state(self) -> dict:
+        """What the emitter keeps between generations, as data (empty if nothing)."""
+
+    def load_state(self, state: dict) -> None:
+        """Continue from :meth:`state`."""
+
+
+class Stateless:
+    """An emitter that keeps nothing between generations: ``tell`` ignores the
+    outcome, the state is empty."""
+
+    def tell(self, archive, proposal: Proposal, descriptors, fitness, status) -> None:
+        pass
+
+    def state(self) -> dict:
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        if state:
+            raise ValueError(f"{type(self).__name__} keeps no state, given {sorted(state)}")
+
 
 @dataclass(frozen=True)
-class RandomEmitter:
+class RandomEmitter(Stateless):
     """Uniform genotypes in [0, 1]^36: random search, and every algorithm's initialisation."""
 
     genotype_dim: int = N_PARAMS
@@ -63,7 +95,7 @@ class RandomEmitter:
 
 
 @dataclass(frozen=True)
-class IsoLineEmitter:
+class IsoLineEmitter(Stateless):
     """Uniform parent selection from the archive, then Iso+LineDD variation."""
 
     iso_sigma: float = 0.01
@@ -75,7 +107,7 @@ class IsoLineEmitter:
 
 
 @dataclass(frozen=True)
-class ImaginationEmitter:
+class ImaginationEmitter(Stateless):
     """DA-QD and M-QD: QD in imagination, through a surrogate, from a copy of the
     real archive, until ``min_additions`` imagined additions or ``max_generations``
     imagined generations of ``batch_size``. Proposes every genotype ever accepted

@@ -270,13 +270,16 @@ def cmd_discover(args):
     print(args.out)
 
 
-def _discover_files(args):
+def _checkpoint_files(out) -> list:
     from daqd.checkpoint import store_path
     from daqd.experiment import checkpoint_path
 
-    ckpt = checkpoint_path(args.out)
-    outputs = [("--out", args.out), ("--model-out", args.model_out), ("the checkpoint of --out", ckpt),
-               ("the checkpoint's episode store", store_path(ckpt))]
+    ckpt = checkpoint_path(out)
+    return [("the checkpoint of --out", ckpt), ("the checkpoint's episode store", store_path(ckpt))]
+
+
+def _discover_files(args):
+    outputs = [("--out", args.out), ("--model-out", args.model_out), *_checkpoint_files(args.out)]
     return [("--budget-from", args.budget_from), *_config_inputs(args)], outputs
 
 
@@ -333,7 +336,7 @@ def cmd_transfer(args):
     stage = from_dict(TransferStage, _stage_config(args))
     _threads(args.threads)
     transfer(args.model, args.imagined, args.seed, args.out, stage=stage, workers=args.workers,
-             progress=not args.no_progress)
+             progress=not args.no_progress, checkpoint_every_s=args.checkpoint_every)
     print(args.out)
 
 
@@ -343,17 +346,21 @@ def _add_transfer(sub):
         description=(
             "Continual skill acquisition (paper §V-C): QD on the forward task purely in imagination with "
             "the frozen omni dynamics model, then every imagined skill, and the 20 lowest-disagreement "
-            "skills (20-shot, 0-shot), executed in the simulator."),
+            "skills (20-shot, 0-shot), executed in the simulator. A killed transfer started again with the "
+            "same arguments resumes its imagination from its checkpoint (OUT's stem + .ckpt.h5) and ends "
+            "with the same file."),
     )
     p.add_argument("--model", required=True, help="dynamics-model file of a DA-QD omni run (daqd.dynamics_model)")
     p.add_argument("--imagined", type=_positive_int, required=True, help="imagined rollouts (paper 1e5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63) (default 0)")
     _add_worker_options(p, "simulator processes for the real evaluations")
     p.add_argument("--out", required=True, help="transfer file to write (daqd.transfer)")
+    p.add_argument("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
+                   help="seconds between resume checkpoints of the imagination (default 60)")
     p.add_argument("--no-progress", action="store_true")
     _add_config_options(p)
     p.set_defaults(func=cmd_transfer, files=lambda args: (
-        [("--model", args.model), *_config_inputs(args)], [("--out", args.out)]))
+        [("--model", args.model), *_config_inputs(args)], [("--out", args.out), *_checkpoint_files(args.out)]))
 
 
 # --- model-check ------------------------------------------------------------------

@@ -153,28 +153,8 @@ def discover(
                         seed=seed, budget=budget, snapshot_at=config["snapshots"],
                         snapshot_models=model_out is not None)
         surrogate = run.surrogate
-        _load_checkpoint(ckpt, run)
-        bar = _progress(progress, budget, run.n_evals, algo)
-        last_ckpt = last_log = time.monotonic()
-        unsaved = False  # steps since the checkpoint the run was saved to or resumed from
-        while not run.finished:
-            before = run.n_evals
-            row = run.step()
-            unsaved = True
-            bar.update(run.n_evals - before)
-            bar.set_postfix(_postfix(row, algo), refresh=False)
-            if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
-                # without a bar (Snakemake logs), a line now and then shows the run is alive
-                log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
-                last_log = time.monotonic()
-            if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
-                unsaved = not _save_checkpoint(ckpt, run)
-                last_ckpt = time.monotonic()
-        bar.close()
-        if unsaved:
-            # the finished run, so that a final write that fails (a full disk) is redone
-            # from here, not from up to checkpoint_every_s of compute earlier
-            _save_checkpoint(ckpt, run)
+        run_to_end(run, ckpt, checkpoint_every_s=checkpoint_every_s, progress=progress, desc=algo,
+                   postfix=lambda row: _postfix(row, algo))
 
     write_run(out, run, config, budget_from=budget_from)
     if model_out is not None:
@@ -184,10 +164,42 @@ def discover(
     return out
 
 
-def _progress(enabled: bool, total: int, initial: int, algo: str):
+def run_to_end(run: Discovery, ckpt: Checkpoint, *, checkpoint_every_s: float, progress: bool, desc: str,
+               unit: str = "eval", what: str = "evaluations", postfix=None) -> Discovery:
+    """Step ``run`` (built by :func:`build_run`) to its end, resumed from ``ckpt`` if
+    that holds a checkpoint of these arguments and this code: checkpointed every
+    ``checkpoint_every_s`` seconds and once more when finished. The checkpoint is
+    left in place: the caller discards it once its outputs are written."""
+    postfix = postfix or (lambda row: {"size": row["size"]})
+    _load_checkpoint(ckpt, run)
+    bar = _progress(progress, run.budget, run.n_evals, desc, unit)
+    last_ckpt = last_log = time.monotonic()
+    unsaved = False  # steps since the checkpoint the run was saved to or resumed from
+    while not run.finished:
+        before = run.n_evals
+        row = run.step()
+        unsaved = True
+        bar.update(run.n_evals - before)
+        bar.set_postfix(postfix(row), refresh=False)
+        if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
+            # without a bar (Snakemake logs), a line now and then shows the run is alive
+            log.info("%d/%d %s: %s", run.n_evals, run.budget, what, postfix(row))
+            last_log = time.monotonic()
+        if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
+            unsaved = not _save_checkpoint(ckpt, run)
+            last_ckpt = time.monotonic()
+    bar.close()
+    if unsaved:
+        # the finished run, so that a final write that fails (a full disk) is redone
+        # from here, not from up to checkpoint_every_s of compute earlier
+        _save_checkpoint(ckpt, run)
+    return run
+
+
+def _progress(enabled: bool, total: int, initial: int, desc: str, unit: str):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, unit="eval", desc=algo, disable=not enabled, dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, disable=not enabled, dynamic_ncols=True)
 
 
 def _postfix(row: dict, algo: str) -> dict:

@@ -10,8 +10,9 @@ imagination. The imagined repertoire is then executed in the simulator:
   executed: best and mean real return;
 - **DA-QD (0-shot)**: of those 20, the one with the best imagined return.
 
-The imagined run is the ordinary discovery loop (``algo="qd"``) whose evaluator
-is the model: one code path, a Trajectory either way.
+The imagined run is the ordinary discovery loop (``algo="qd"``, built and run as
+the discovery stage builds and runs it, checkpoints and resume included) whose
+evaluator is the model: one code path, a Trajectory either way.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ import numpy as np
 
 from daqd import h5
 from daqd.algorithms import get_algorithm, typed_sections
-from daqd.config import require
-from daqd.qd.discovery import Discovery, archive_arrays
+from daqd.checkpoint import Checkpoint, remove_stale_temporaries
+from daqd.config import canonical_json, require
+from daqd.experiment import build_run, checkpoint_path, run_to_end
+from daqd.qd.discovery import archive_arrays
 from daqd.tasks import get_task
 from daqd.trajectory import Trajectory
 
@@ -92,11 +95,16 @@ def _summary(fitness: np.ndarray) -> dict:
 
 
 def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage = TransferStage(),
-             workers: int = 1, progress: bool = True) -> Path:
-    from tqdm.auto import tqdm
+             workers: int = 1, progress: bool = True, checkpoint_every_s: float = 60.0) -> Path:
+    """Table I's DA-QD rows of one seed, written to ``out`` (``daqd.transfer``).
 
+    QD in imagination runs through the discovery stage's builder and loop, with its
+    checkpoints beside ``out`` (``OUT.stem + ".ckpt.h5"``): a killed transfer started
+    again with the same arguments and model file resumes where its imagination was
+    (at its end, once it was over) and writes the same bytes."""
     from daqd.hexapod.evaluator import Evaluator
 
+    out = Path(out)
     task = get_task(TASK)
     # the imagined run is QD's loop: QD's sections, QD's parts
     qd = get_algorithm("qd")
@@ -104,17 +112,21 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
     archive_cfg, loop_cfg, sim_cfg = typed["archive"], typed["discovery"], typed["sim"]
     model, start_state, model_file = load_model(model_path)
     imagined_eval = ImaginedEvaluator(model, start_state, loop_cfg.aggregate)
+    config = {
+        "task": TASK, "imagined": int(imagined), "seed": int(seed), "model": str(model_path),
+        "model_config": model_file.config, "few_shot": stage.few_shot,
+        "sim": dataclasses.asdict(sim_cfg), "archive": dataclasses.asdict(archive_cfg),
+        "discovery": dataclasses.asdict(loop_cfg),
+    }
+    # keyed on the model's bytes too: a model retrained under the same name is another run
+    ckpt = Checkpoint(checkpoint_path(out), config, canonical_json({**config, "model_sha256": file_sha256(model_path)}))
+    remove_stale_temporaries([out, ckpt.path, ckpt.store_path])
 
     # 1. QD in imagination, model frozen, from random initialisation
-    run = Discovery(task=task, evaluate=imagined_eval, archive=qd.make_archive(task, typed),
-                    emitter=qd.make_emitter(typed, None), cfg=loop_cfg,
-                    seed=seed, budget=imagined, algo="qd")
-    with tqdm(total=imagined, unit="imagined", desc="imagine forward", disable=not progress) as bar:
-        while not run.finished:
-            before = run.n_evals
-            row = run.step()
-            bar.update(run.n_evals - before)
-            bar.set_postfix(size=row["size"], refresh=False)
+    run = build_run(qd.name, TASK, typed, evaluate=imagined_eval, start_state=start_state, seed=seed,
+                    budget=imagined)
+    run_to_end(run, ckpt, checkpoint_every_s=checkpoint_every_s, progress=progress, desc="imagine forward",
+               unit="imagined", what="imagined evaluations")
     imagined_archive = archive_arrays(run.archive)
     imagined_archive["disagreement"] = imagined_eval.disagreement(imagined_archive["genotypes"])
     n = len(imagined_archive["fitness"])
@@ -138,12 +150,6 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
         "DA-QD (0-shot)": {"evaluations": 1, "best_return": float(real_fit[zero]), "mean_return": None,
                            "repertoire_size": None},
     }
-    config = {
-        "task": TASK, "imagined": int(imagined), "seed": int(seed), "model": str(model_path),
-        "model_config": model_file.config, "few_shot": stage.few_shot,
-        "sim": dataclasses.asdict(sim_cfg), "archive": dataclasses.asdict(archive_cfg),
-        "discovery": dataclasses.asdict(loop_cfg),
-    }
     arrays = {
         "imagined_archive": imagined_archive,
         "imagined_metrics": run.metrics_table(),
@@ -152,7 +158,9 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
         "few_shot": {"indices": chosen.astype(np.int64), "zero_shot_index": np.int64(zero)},
     }
     attrs = {"imagined_size": n, "summary": rows, "n_model_evals": run.n_evals}
-    return h5.write_file(out, "daqd.transfer", arrays, attrs=attrs, config=config, seed=seed)
+    h5.write_file(out, "daqd.transfer", arrays, attrs=attrs, config=config, seed=seed)
+    ckpt.discard()  # only now: until the file is in place the checkpoint is the imagination's result
+    return out
 
 
 def imagined_archive_size(path) -> int:

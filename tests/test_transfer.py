@@ -67,3 +67,76 @@ def test_transfer_runs_from_a_saved_checkpoint(model_file, tmp_path):
     assert rows["DA-QD"]["repertoire_size"] == len(content.data["real_archive"]["fitness"])
     # forward task: 6-D imagined descriptors
     assert imagined["descriptors"].shape == (n, 6)
+
+
+class Crash(Exception):
+    pass
+
+
+class FakeSimulator:
+    """The simulator of the real evaluations, answered by the fake robot."""
+
+    crash = False
+
+    def __init__(self, workers=1, config=None):
+        pass
+
+    def evaluate(self, params):
+        if FakeSimulator.crash:
+            raise Crash  # as a kill after the imagination
+        return FakeEvaluator()(params)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+#: several imagined generations in a few hundred rollouts
+SMALL = TransferStage(discovery={"init_batch": 50, "batch_size": 50}, few_shot=3)
+
+
+@pytest.mark.parametrize("kill", ["imagining", "executing"])
+def test_a_killed_transfer_resumes_to_the_identical_file(model_file, tmp_path, monkeypatch, kill):
+    import daqd.hexapod.evaluator
+    from daqd import transfer as transfer_module
+    from daqd.experiment import checkpoint_path
+
+    path, _ = model_file
+    monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", FakeSimulator)
+    imagined, crash_at = [], [None]
+    real_call = transfer_module.ImaginedEvaluator.__call__
+
+    def counted(self, genotypes):
+        if crash_at[0] is not None and len(imagined) >= crash_at[0]:
+            raise Crash
+        imagined.append(len(genotypes))
+        return real_call(self, genotypes)
+
+    monkeypatch.setattr(transfer_module.ImaginedEvaluator, "__call__", counted)
+
+    def run(out, every=0.0):
+        return transfer(path, 300, seed=0, out=out, workers=0, progress=False, stage=SMALL, checkpoint_every_s=every)
+
+    whole = run(tmp_path / "whole.h5", every=float("inf"))
+    assert sum(imagined) == 300 and len(imagined) > 4
+    out = tmp_path / "killed.h5"
+    imagined.clear()
+    if kill == "imagining":
+        crash_at[0] = 3  # three generations, checkpointed after each, then killed in the fourth
+    else:
+        FakeSimulator.crash = True
+    try:
+        with pytest.raises(Crash):
+            run(out)
+    finally:
+        crash_at[0], FakeSimulator.crash = None, False
+    ckpt = checkpoint_path(out)
+    saved = h5.read_file(ckpt, "daqd.checkpoint").attrs["n_evals"]
+    assert not out.exists() and saved == (sum(imagined) if kill == "imagining" else 300)
+    imagined.clear()
+    run(out)
+    assert sum(imagined) == 300 - saved  # resumed: only what the checkpoint had not done
+    assert out.read_bytes() == whole.read_bytes()
+    assert not ckpt.exists()

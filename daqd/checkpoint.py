@@ -50,10 +50,10 @@ states and the actions as the ring held them, derived ones included: a machine
 that cannot reproduce them refuses instead of diverging; the checksums in turn
 against the main file's digests), and hands them to the run's ``load_state``, whose
 surrogate rebuilds the ring (``ReplayBuffer.from_state``): the same transitions in
-the same order, so the resumed run draws the same samples. The checkpoint knows
+the same order, so the resumed run draws the same samples. Whatever cannot be
+loaded is ignored with a warning, and the run starts afresh. The checkpoint knows
 the run only through the loop's ``state``/``load_state`` and the surrogate's
-``episode_buffer``/``episode_actions`` (``daqd.qd.protocols.Surrogate``). Whatever cannot be loaded is ignored with a
-warning, and the run starts afresh.
+``episode_buffer``/``episode_actions`` (``daqd.qd.protocols.Surrogate``).
 """
 
 from __future__ import annotations

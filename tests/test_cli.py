@@ -87,6 +87,51 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
 
 
 @pytest.mark.slow
+def test_killed_transfer_resumes_to_the_identical_file(tmp_path):
+    import numpy as np
+
+    from daqd.experiment import write_model
+    from daqd.models.ensemble import EnsembleConfig
+    from daqd.models.surrogates import DynamicsSurrogate
+    from daqd.models.training import TrainingConfig
+    from daqd.tasks import get_task
+
+    from fakes import FakeEvaluator
+
+    sur = DynamicsSurrogate(get_task("omni"), np.zeros(48), EnsembleConfig(hidden=(16, 16)), TrainingConfig(max_steps=20),
+                            seed=0)
+    genotypes = np.random.default_rng(0).uniform(size=(10, 36))
+    sur.observe(genotypes, FakeEvaluator()(genotypes))
+    sur.maybe_train(0)
+    model = write_model(tmp_path / "model.h5", sur, {"task": "omni"}, seed=0)
+
+    def command(out, *extra):
+        return DAQD + ["transfer", "--model", str(model), "--imagined", "600", "--seed", "1", "--workers", "2",
+                       "--out", str(out), "--no-progress", "--config-json",
+                       json.dumps({"discovery": {"init_batch": 50, "batch_size": 50}, "few_shot": 3}), *extra]
+
+    whole = tmp_path / "whole.h5"
+    subprocess.run(command(whole), check=True, capture_output=True)
+    out = tmp_path / "killed.h5"
+    ckpt = tmp_path / "killed.ckpt.h5"
+    proc = subprocess.Popen(command(out, "--checkpoint-every", "0"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert ckpt.exists(), "no checkpoint appeared"
+    time.sleep(0.3)  # into the next imagined generation
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()
+
+    done = subprocess.run(command(out), check=True, capture_output=True, text=True)
+    assert "resumed" in done.stderr
+    assert sha256(out) == sha256(whole), (h5_differences(out, whole), done.stderr)
+    assert not ckpt.exists()
+
+
+@pytest.mark.slow
 def test_map_elites_runs_from_the_cli(tmp_path):
     out = tmp_path / "me.h5"
     subprocess.run(DAQD + ["discover", "--algo", "map-elites", "--task", "omni", "--budget", "150", "--seed", "0",

@@ -3,10 +3,11 @@ names them: random, qd, mqd, daqd, map-elites).
 
 An iteration asks an emitter for genotypes, evaluates them for real, adds them
 to the archive, tells the emitter what became of them, and lets the surrogate (if
-any) observe and train. The loop
-knows neither which emitter, nor which archive, nor which evaluator it calls
-(the simulator, or a frozen model in continual acquisition): the algorithms
-differ only in the parts they plug in.
+any) observe and train. The loop knows neither which emitter, nor which archive,
+nor which evaluator it calls (the simulator, or a frozen model in continual
+acquisition), nor which robot: the task supplies the per-skill columns the archive
+keeps beside descriptor and fitness. The algorithms differ only in the parts they
+plug in.
 
 Every algorithm starts alike: random genotypes in batches of ``init_batch``
 while the archive holds at most ``init_threshold`` entries.

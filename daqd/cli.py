@@ -308,12 +308,13 @@ def cmd_discover(args):
     print(args.out)
 
 
-def _checkpoint_files(args):
+def _checkpoint_files(out) -> list:
+    """The checkpoint's two files beside output ``out`` (outputs too: no input may be one)."""
     from daqd.checkpoint import store_path
     from daqd.experiment import checkpoint_path
 
-    ckpt = checkpoint_path(args.out)
-    return [], [("the checkpoint of --out", ckpt), ("the checkpoint's episode store", store_path(ckpt))]
+    ckpt = checkpoint_path(out)
+    return [("the checkpoint of --out", ckpt), ("the checkpoint's episode store", store_path(ckpt))]
 
 
 def _algorithm_help() -> str:
@@ -348,7 +349,7 @@ def _add_discover(sub):
                help="seconds between resume checkpoints (default 60)"),
         NO_PROGRESS,
         CONFIG,
-    ], cmd_discover, extra_files=_checkpoint_files,
+    ], cmd_discover, extra_files=lambda args: ([], _checkpoint_files(args.out)),
         help=f"learn a repertoire ({', '.join(a.label for a in ALGORITHMS.values())})",
         description=(
             "Learn a skill repertoire in the pybullet hexapod. Budgets count real (simulator) "
@@ -367,7 +368,7 @@ def cmd_transfer(args):
     stage = from_dict(TransferStage, _stage_config(args))
     _threads(args.threads)
     transfer(args.model, args.imagined, args.seed, args.out, stage=stage, workers=args.workers,
-             progress=not args.no_progress)
+             progress=not args.no_progress, checkpoint_every_s=args.checkpoint_every)
     print(args.out)
 
 
@@ -379,15 +380,18 @@ def _add_transfer(sub):
         SEED,
         _worker_options("simulator processes for the real evaluations"),
         OUT(help="transfer file to write (daqd.transfer)"),
+        Option("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
+               help="seconds between resume checkpoints of the imagination (default 60)"),
         NO_PROGRESS,
         CONFIG,
-    ], cmd_transfer,
+    ], cmd_transfer, extra_files=lambda args: ([], _checkpoint_files(args.out)),
         help="learn a forward-gait repertoire in imagination with a DA-QD model (Table I)",
         description=(
             "Continual skill acquisition (paper §V-C): QD on the forward task purely in imagination with "
             "the frozen omni dynamics model, then every imagined skill, and the few_shot lowest-disagreement "
             "skills (default 20, the paper's 20-shot) and the best of them by imagined return (0-shot), "
-            "executed in the simulator."))
+            "executed in the simulator. A killed transfer started again with the same arguments resumes its "
+            "imagination from its checkpoint (OUT's stem + .ckpt.h5) and ends with the same file."))
 
 
 # --- model-check ------------------------------------------------------------------

@@ -3,7 +3,10 @@
 Adds to the bare loop what a long run needs: a typed stage config, periodic
 checkpoints beside the output (a killed run started again with the same
 arguments continues from its last checkpoint and ends with the same bytes),
-progress, and the run file (and, for DA-QD, the dynamics-model file).
+progress, and the run file (and, for DA-QD, the dynamics-model file). A checkpoint
+that cannot be written is said in one line and the run goes on; the finished run is
+checkpointed before its files are written, and the checkpoint removed only once they
+all are, so a failed final write is redone from the finished run.
 """
 
 from __future__ import annotations
@@ -85,24 +88,31 @@ def build_run(algo: str, task_name: str, typed: dict, *, evaluate, start_state, 
     )
 
 
-def _save_checkpoint(ckpt, run: Discovery) -> None:
-    ckpt.save(run, run.model_snapshots)
+def _save_checkpoint(ckpt, run: Discovery) -> bool:
+    """Checkpoint ``run``; False, said in one line, when a file cannot be written (a
+    full disk): the run goes on in memory, the previous checkpoint stays as it was (a
+    save commits nothing until its main file is in place) and the next save retries."""
+    try:
+        ckpt.save(run, run.model_snapshots)
+    except OSError as e:
+        log.warning("no checkpoint at %d evaluations: %s: %s; the run goes on, %s", run.n_evals,
+                    e.filename or ckpt.path, e.strerror or e,
+                    "the previous checkpoint stays" if ckpt.path.exists() else "without one")
+        return False
     info = ckpt.last_save
     log.debug("checkpoint at %d evaluations: %.2f s, %d new episodes, %d + %d bytes", run.n_evals,
               info["seconds"], info["episodes"], info["main_bytes"], info["store_bytes"])
+    return True
 
 
 def _load_checkpoint(ckpt, run: Discovery) -> None:
     """Resume ``run`` (and the model snapshots it took) from ``ckpt`` if it holds a
     checkpoint of these arguments and this code (else remove what is there). Then
     the run's replay buffer journals its episodes for the next checkpoints."""
-    loaded = ckpt.load()
-    if loaded is None:
-        ckpt.discard()
-    else:
-        state, run.model_snapshots = loaded
-        run.load_state(state)
+    if ckpt.restore(run):
         log.info("resumed from %s at %d evaluations", ckpt.path, run.n_evals)
+    else:
+        ckpt.discard()
     ckpt.attach(run)
 
 
@@ -143,34 +153,53 @@ def discover(
                         seed=seed, budget=budget, snapshot_at=config["snapshots"],
                         snapshot_models=model_out is not None)
         surrogate = run.surrogate
-        _load_checkpoint(ckpt, run)
-        bar = _progress(progress, budget, run.n_evals, algo)
-        last_ckpt = last_log = time.monotonic()
-        while not run.finished:
-            before = run.n_evals
-            row = run.step()
-            bar.update(run.n_evals - before)
-            bar.set_postfix(_postfix(row, algo), refresh=False)
-            if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
-                # without a bar (Snakemake logs), a line now and then shows the run is alive
-                log.info("%d/%d evaluations: %s", run.n_evals, budget, _postfix(row, algo))
-                last_log = time.monotonic()
-            if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
-                _save_checkpoint(ckpt, run)
-                last_ckpt = time.monotonic()
-        bar.close()
+        run_to_end(run, ckpt, checkpoint_every_s=checkpoint_every_s, progress=progress, desc=algo,
+                   postfix=lambda row: _postfix(row, algo))
 
     write_run(out, run, config, budget_from=budget_from)
     if model_out is not None:
         write_model(model_out, surrogate, config, seed, run.model_snapshots)
+    # only now: until every output is in place the checkpoint is the run's result
     ckpt.discard()
     return out
 
 
-def _progress(enabled: bool, total: int, initial: int, algo: str):
+def run_to_end(run: Discovery, ckpt: Checkpoint, *, checkpoint_every_s: float, progress: bool, desc: str,
+               unit: str = "eval", what: str = "evaluations", postfix=None) -> Discovery:
+    """Step ``run`` (built by :func:`build_run`) to its end, resumed from ``ckpt`` if
+    that holds a checkpoint of these arguments and this code: checkpointed every
+    ``checkpoint_every_s`` seconds and once more when finished. The checkpoint is
+    left in place: the caller discards it once its outputs are written."""
+    postfix = postfix or (lambda row: {"size": row["size"]})
+    _load_checkpoint(ckpt, run)
+    bar = _progress(progress, run.budget, run.n_evals, desc, unit)
+    last_ckpt = last_log = time.monotonic()
+    unsaved = False  # steps since the checkpoint the run was saved to or resumed from
+    while not run.finished:
+        before = run.n_evals
+        row = run.step()
+        unsaved = True
+        bar.update(run.n_evals - before)
+        bar.set_postfix(postfix(row), refresh=False)
+        if not progress and (time.monotonic() - last_log > LOG_EVERY_S or run.finished):
+            # without a bar (Snakemake logs), a line now and then shows the run is alive
+            log.info("%d/%d %s: %s", run.n_evals, run.budget, what, postfix(row))
+            last_log = time.monotonic()
+        if time.monotonic() - last_ckpt > checkpoint_every_s and not run.finished:
+            unsaved = not _save_checkpoint(ckpt, run)
+            last_ckpt = time.monotonic()
+    bar.close()
+    if unsaved:
+        # the finished run, so that a final write that fails (a full disk) is redone
+        # from here, not from up to checkpoint_every_s of compute earlier
+        _save_checkpoint(ckpt, run)
+    return run
+
+
+def _progress(enabled: bool, total: int, initial: int, desc: str, unit: str):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, unit="eval", desc=algo, disable=not enabled, dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, disable=not enabled, dynamic_ncols=True)
 
 
 def _postfix(row: dict, algo: str) -> dict:

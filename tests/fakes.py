@@ -70,10 +70,16 @@ class PerfectSurrogate:
     def state(self):
         return {"rng": self.rng.bit_generator.state, "observed": self.observed, "trainings": list(self.trainings)}
 
-    def load_state(self, state):
+    def load_state(self, state, episodes=None):
         self.rng.bit_generator.state = state["rng"]
         self.observed = state["observed"]
         self.trainings = list(state["trainings"])
+
+    def episode_buffer(self):
+        return None
+
+    def episode_actions(self, genotypes, steps):
+        return None
 
     def model_state(self):
         return {"observed": np.int64(self.observed)}
@@ -83,6 +89,35 @@ class PerfectSurrogate:
 
     def summary(self):
         return {"kind": "perfect", "architecture": {}, "trainings": len(self.trainings)}
+
+
+class CountingEmitter:
+    """A stateful emitter: its mutation strength follows what it was told (the skills
+    added so far), so that a run that lost its state on a resume breeds other offspring."""
+
+    def __init__(self):
+        self.tells = 0
+        self.added = 0
+        self.told = []  # (batch size, statuses' sum) of every tell
+
+    def ask(self, archive, n, rng):
+        from daqd.qd.emitters import Proposal
+        from daqd.qd.variation import emit
+
+        sigma = 0.005 * (1 + self.added % 7)
+        return Proposal(emit(archive.genotypes, n, rng, iso_sigma=sigma, line_sigma=0.2), "variation")
+
+    def tell(self, archive, proposal, descriptors, fitness, status):
+        assert len(proposal) == len(descriptors) == len(fitness) == len(status)
+        self.tells += 1
+        self.added += int((status > 0).sum())
+        self.told.append((len(status), int(status.sum())))
+
+    def state(self):
+        return {"counts": np.array([self.tells, self.added], np.int64)}
+
+    def load_state(self, state):
+        self.tells, self.added = (int(v) for v in state["counts"])
 
 
 def fake_run(algo="qd", budget=1500, seed=0, snapshots=(), cfg=None, surrogate=None, evaluator=None, task="omni",

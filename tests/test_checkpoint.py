@@ -76,12 +76,10 @@ def assert_same_run(a, b):
 
 def resume(path, config=None, **kw):
     ckpt = Checkpoint(path, config or {"test": 1})
-    loaded = ckpt.load()
-    assert loaded is not None
     run = make_run(**kw)
-    run.load_state(loaded[0])
+    assert ckpt.restore(run)
     ckpt.attach(run)
-    return run, ckpt, loaded[1]
+    return run, ckpt, run.model_snapshots
 
 
 # --- the ring and the resume -------------------------------------------------------
@@ -92,7 +90,9 @@ def test_rebuilt_ring_equals_the_original_after_wraparound(tmp_path):
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(1000)
     buf.keep_journal()
-    run = SimpleNamespace(surrogate=SimpleNamespace(buffer=buf), seed=0, n_evals=0, budget=20,
+    surrogate = SimpleNamespace(episode_buffer=lambda: buf,
+                                episode_actions=lambda g, steps: targets_batch(g)[:, :steps].astype(np.float32))
+    run = SimpleNamespace(surrogate=surrogate, seed=0, n_evals=0, budget=20,
                           state=lambda: {"surrogate": {"replay": buf.state()}})
     ckpt = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1})
     for n in (2, 1, 3, 1, 2):
@@ -102,8 +102,8 @@ def test_rebuilt_ring_equals_the_original_after_wraparound(tmp_path):
         buf.add_episodes(g, rng.normal(size=(n, T + 1, STATE_DIM)), actions)
         ckpt.save(run, {})
     assert buf.transitions_seen == 9 * T and len(buf) == 1000
-    state, _ = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1}).load()
-    again = ReplayBuffer.from_state(state["surrogate"]["replay"])
+    state, _, episodes = Checkpoint(tmp_path / "r.ckpt.h5", {"test": 1}).load(surrogate)
+    again = ReplayBuffer.from_state({**state["surrogate"]["replay"], "episodes": episodes})
     assert again.transitions_seen == buf.transitions_seen and len(again) == len(buf)
     for x, y in zip(again.arrays(), buf.arrays()):
         assert x.dtype == y.dtype == np.float32
@@ -284,7 +284,7 @@ def _saved(tmp_path, config=None):
 def test_other_code_starts_afresh_and_says_so(tmp_path, monkeypatch, caplog):
     path = _saved(tmp_path)
     written = checkpoint.source_hash()
-    monkeypatch.setattr(checkpoint, "source_hash", lambda algo=None: "f" * 64)
+    monkeypatch.setattr(checkpoint, "source_hash", lambda algo=None, stage="discover": "f" * 64)
     with caplog.at_level(logging.WARNING):
         assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
     message = caplog.text
@@ -317,7 +317,7 @@ def test_editing_plots_or_the_cli_keeps_a_discovery_checkpoint(tmp_path, monkeyp
     def code_of(root):
         # the package as another process would see it after the edit (stages caches per root)
         monkeypatch.setattr(checkpoint, "source_hash",
-                            lambda algo=None: stages.source_hash("discover", algo, root))
+                            lambda algo=None, stage="discover": stages.source_hash(stage, algo, root))
 
     code_of(_package_copy(tmp_path / "before" / "daqd"))
     run = make_run()
@@ -327,15 +327,18 @@ def test_editing_plots_or_the_cli_keeps_a_discovery_checkpoint(tmp_path, monkeyp
     ckpt.save(run, {})
 
     code_of(_package_copy(tmp_path / "plots" / "daqd", "plots.py", "cli.py", "accuracy.py"))
-    assert Checkpoint(ckpt.path, config, algo="daqd").load() is not None
+    assert Checkpoint(ckpt.path, config, algo="daqd").load(run.surrogate) is not None
     code_of(_package_copy(tmp_path / "loop" / "daqd", "models/ensemble.py"))
-    assert Checkpoint(ckpt.path, config, algo="daqd").load() is None
+    assert Checkpoint(ckpt.path, config, algo="daqd").load(run.surrogate) is None
 
 
 def test_the_key_hashes_the_algorithms_code_only():
     assert checkpoint.source_hash("daqd") == stages.source_hash("discover", "daqd")
     assert checkpoint.source_hash("qd") != checkpoint.source_hash("daqd")  # DA-QD's models
     assert len(checkpoint.source_hash()) == 64
+    # a transfer's checkpoint is keyed on the transfer stage: the imagination's code included
+    assert checkpoint.source_hash(stage="transfer") == stages.source_hash("transfer")
+    assert "models/imagination.py" in stages.stage_sources("transfer")
 
 
 def test_unreadable_checkpoint_is_ignored_with_a_warning(tmp_path, caplog):
@@ -387,7 +390,7 @@ def test_a_damaged_store_is_refused(tmp_path, caplog, damage, message):
         index = (rows - 2,) + (0,) * (ds.ndim - 1)  # a row that refills the ring
         ds[index] = ds[index] * 0.5 if damage == "genotypes" else ds[index] + 1  # genotypes stay in [0, 1]
     with caplog.at_level(logging.WARNING):
-        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load() is None
+        assert Checkpoint(path, {"budget": 900, "training": {"lr": 0.001}}).load(make_run().surrogate) is None
     assert message in caplog.text
 
 
@@ -579,3 +582,176 @@ def test_no_pickle_in_the_package():
     readers = [f"{p.relative_to(root)}:{i}" for p in root.rglob("*.py")
                for i, line in enumerate(p.read_text().splitlines(), 1) if "pickle.load" in line or "Unpickler" in line]
     assert readers == []
+
+
+# --- a full disk: a checkpoint that cannot be written costs nothing but itself ---------------
+
+
+def test_a_checkpoint_on_a_full_disk_fails_cleanly_and_keeps_the_previous_one():
+    from full_disk import on_a_full_disk
+
+    result = on_a_full_disk('''
+        import numpy as np
+        from daqd.checkpoint import Checkpoint
+        from daqd.hexapod.controller import targets_batch
+        from daqd.models.ensemble import EnsembleConfig
+        from daqd.models.surrogates import DynamicsSurrogate
+        from daqd.models.training import TrainingConfig
+        from daqd.qd.discovery import DiscoveryConfig
+        from daqd.tasks import get_task
+        from daqd.trajectory import STATE_DIM, Trajectory
+        from fakes import fake_run, fake_states
+
+        def robot(params):
+            params = np.asarray(params, float)
+            return Trajectory(fake_states(params), targets_batch(params))
+
+        def make():  # a replay buffer of whole episodes: a store to create and append to
+            sur = DynamicsSurrogate(get_task("omni"), np.zeros(STATE_DIM), EnsembleConfig(hidden=(8, 8)),
+                                    TrainingConfig(max_steps=2, batch_size=64), seed=0)
+            return fake_run("daqd", budget=40, surrogate=sur, evaluator=robot,
+                            cfg=DiscoveryConfig(init_batch=4, init_threshold=100))
+
+        def attempt(ckpt, run):
+            try:
+                ckpt.save(run, {})
+                return "saved"
+            except OSError as e:
+                return f"{e.filename}: {e.strerror}"
+
+        run = make()
+        ckpt = Checkpoint("/mnt/r.ckpt.h5", {"test": 1})
+        ckpt.attach(run)
+        run.step()
+        result["create"] = attempt(ckpt, run)  # the store, created on a full disk
+        result["after_create"] = sorted(os.listdir("/mnt"))
+        os.remove("/mnt/filler")
+        result["retry"] = attempt(ckpt, run)  # the same checkpoint, once there is room
+        result["committed"] = run.n_evals
+        fill()
+        run.step()
+        result["append"] = attempt(ckpt, run)  # new episodes, then the main file: no room for either
+        os.remove("/mnt/filler")
+        again = make()
+        assert Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).restore(again)
+        result["loaded"] = again.n_evals
+        result["after"] = attempt(ckpt, run)  # and the run goes on being checkpointed
+        again = make()
+        assert Checkpoint("/mnt/r.ckpt.h5", {"test": 1}).restore(again)
+        result["loaded_after"] = again.n_evals
+        result["n_evals"] = run.n_evals
+    ''', size="2m")
+    assert result["create"] == "/mnt/r.ckpt.episodes.h5: cannot write the file: No space left on device", result
+    assert result["after_create"] == ["filler", "old.csv"]  # no temporary, no half store
+    assert result["retry"] == "saved"
+    assert result["append"].startswith("/mnt/r.ckpt") and "No space left on device" in result["append"], result
+    assert result["loaded"] == result["committed"] == 4  # the previous checkpoint, whole
+    assert result["after"] == "saved" and result["loaded_after"] == result["n_evals"] == 8
+    assert result["listing"] == ["old.csv", "r.ckpt.episodes.h5", "r.ckpt.h5"]
+
+
+def test_a_run_whose_checkpoints_fail_goes_on_and_resumes_identically(tmp_path, monkeypatch, caplog):
+    import errno
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "killed").mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5")
+    out = tmp_path / "killed" / "run.h5"
+    real, calls = h5.RowFile.write_rows, []
+
+    def full(self, name, start, rows):  # the first two checkpoints' appends find the disk full
+        calls.append(name)
+        if len(calls) <= 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        return real(self, name, start, rows)
+
+    monkeypatch.setattr(h5.RowFile, "write_rows", full)
+    with caplog.at_level(logging.WARNING), pytest.raises(Crash):
+        _discover(monkeypatch, out, crash_after=250)
+    failed = [r.getMessage() for r in caplog.records if "no checkpoint" in r.getMessage()]
+    assert len(failed) == 2 and all(str(checkpoint.store_path(checkpoint_path(out))) in m for m in failed), failed
+    assert "the run goes on" in failed[0]
+    assert h5.read_file(checkpoint_path(out), "daqd.checkpoint").attrs["n_evals"] > 100  # later ones were written
+    with caplog.at_level(logging.INFO):
+        _discover(monkeypatch, out)
+    assert "resumed" in caplog.text
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("failing", ["write_run", "write_model"])
+def test_a_failed_final_write_resumes_from_the_finished_run_without_evaluating(tmp_path, monkeypatch, failing):
+    import errno
+
+    import daqd.experiment
+
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "failed").mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5")
+    out = tmp_path / "failed" / "run.h5"
+
+    def full(path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    with monkeypatch.context() as m:
+        m.setattr(daqd.experiment, failing, full)
+        with pytest.raises(OSError, match="No space left"):  # only checkpoint_every_s=inf: no periodic one
+            discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+                     progress=False, checkpoint_every_s=float("inf"))
+    ckpt = checkpoint_path(out)
+    assert h5.read_file(ckpt, "daqd.checkpoint").attrs["n_evals"] == 400  # the finished run
+    evaluated = []
+    import daqd.hexapod.evaluator
+
+    class Counting(fake_evaluator_class()):
+        def evaluate(self, params):
+            evaluated.append(len(params))
+            return super().evaluate(params)
+
+    monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", Counting)
+    discover("omni", "daqd", 400, 1, out, stage=TINY, snapshots=(200,), model_out=out.with_name("model.h5"),
+             progress=False, checkpoint_every_s=float("inf"))
+    assert evaluated == []
+    assert not ckpt.exists() and not checkpoint.store_path(ckpt).exists()
+    for name in ("run.h5", "model.h5"):
+        assert (tmp_path / "failed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+# --- the emitter's state is the loop's ------------------------------------------------------
+
+
+def test_a_stateful_emitter_survives_a_kill_and_the_run_ends_identical(tmp_path, monkeypatch):
+    import dataclasses
+
+    import daqd.qd.emitters
+    from daqd.algorithms import ALGORITHMS
+
+    from fakes import CountingEmitter
+
+    made = []
+
+    def counting(typed, surrogate):
+        made.append(CountingEmitter())
+        return made[-1]
+
+    monkeypatch.setitem(ALGORITHMS, "qd", dataclasses.replace(ALGORITHMS["qd"], make_emitter=counting))
+    for name in ("whole", "killed", "forgetful"):
+        (tmp_path / name).mkdir()
+    _discover(monkeypatch, tmp_path / "whole" / "run.h5", algo="qd")
+    whole = made[-1]
+    assert whole.tells > 4
+
+    for name in ("killed", "forgetful"):
+        out = tmp_path / name / "run.h5"
+        with pytest.raises(Crash):
+            _discover(monkeypatch, out, crash_after=250, algo="qd")
+        tells, _ = h5.read_file(checkpoint_path(out), "daqd.checkpoint").data["state"]["run"]["emitter"]["counts"]
+        assert 0 < tells < whole.tells  # in the checkpoint, as data
+        if name == "forgetful":  # the control: an emitter whose state is not restored breeds another run
+            monkeypatch.setattr(CountingEmitter, "load_state", lambda self, state: None)
+        _discover(monkeypatch, out, algo="qd")
+        if name == "killed":
+            assert (made[-1].tells, made[-1].added) == (whole.tells, whole.added)
+            assert out.read_bytes() == (tmp_path / "whole" / "run.h5").read_bytes()
+        else:
+            assert out.read_bytes() != (tmp_path / "whole" / "run.h5").read_bytes()

@@ -59,10 +59,12 @@ def test_closures_are_sorted_relative_paths_of_existing_files():
 def test_discovery_runs_its_algorithms_parts_only():
     qd = set(stage_sources("discover", "qd"))
     assert {"experiment.py", "checkpoint.py", "algorithms.py", "qd/discovery.py", "qd/archive.py",
-            "hexapod/evaluator.py", "models/replay.py"} <= qd  # the checkpoint rebuilds the replay ring
+            "hexapod/evaluator.py"} <= qd
     # the registry builds surrogates inside its part functions: QD imports no model
-    assert not {"models/ensemble.py", "models/surrogates.py", "models/direct.py"} & qd
-    assert not {"plots.py", "aggregate.py", "transfer.py", "navigation/rte.py", "render.py"} & qd
+    assert not {"models/ensemble.py", "models/surrogates.py", "models/direct.py", "models/replay.py"} & qd
+    # the checkpoint reaches the replay ring through the surrogate's contract: DA-QD's part
+    assert "models/replay.py" in set(stage_sources("discover", "daqd"))
+    assert not {"plots.py", "aggregate.py", "transfer.py", "navigation/rte.py", "render/skills.py"} & qd
     daqd = set(stage_sources("discover", "daqd"))
     assert {"models/surrogates.py", "models/ensemble.py", "models/training.py"} <= daqd
     assert "models/direct.py" in stage_sources("discover", "mqd")

@@ -2,10 +2,12 @@
 names them: random, qd, mqd, daqd, map-elites).
 
 An iteration asks an emitter for genotypes, evaluates them for real, adds them
-to the archive, and lets the surrogate (if any) observe and train. The loop
-knows neither which emitter, nor which archive, nor which evaluator it calls
-(the simulator, or a frozen model in continual acquisition): the algorithms
-differ only in the parts they plug in.
+to the archive, tells the emitter what became of them, and lets the surrogate (if
+any) observe and train. The loop knows neither which emitter, nor which archive,
+nor which evaluator it calls (the simulator, or a frozen model in continual
+acquisition), nor which robot: the task supplies the per-skill columns the archive
+keeps beside descriptor and fitness. The algorithms differ only in the parts they
+plug in.
 
 Every algorithm starts alike: random genotypes in batches of ``init_batch``
 while the archive holds at most ``init_threshold`` entries.
@@ -37,11 +39,17 @@ from daqd.qd.emitters import SOURCES, Emitter, Proposal, RandomEmitter
 from daqd.qd.metrics import repertoire_stats
 from daqd.qd.protocols import Archive, Surrogate
 from daqd.rng import generator, rng_from_state, rng_state
-from daqd.tasks import Task, final_outcome
+from daqd.tasks import Task
 from daqd.trajectory import Trajectory
 
-#: per-entry columns carried by every discovery archive beside genotype, descriptor, fitness
-EXTRA_COLUMNS = {"outcome": 3, "disagreement": 1}
+#: the loop's own per-entry column: the disagreement of the model that chose the skill
+LOOP_COLUMNS = {"disagreement": 1}
+
+
+def archive_columns(task: Task) -> dict[str, int]:
+    """Every per-entry column of a discovery archive beside genotype, descriptor and
+    fitness: the task's (the hexapod's ``outcome``), then the loop's."""
+    return {**dict(task.columns), **LOOP_COLUMNS}
 
 METRIC_COLUMNS = (
     "iteration", "n_evals", "n_model_evals", "size", "qd_score", "max_fitness",
@@ -132,6 +140,7 @@ class Discovery:
             raise ValueError("model snapshots need a surrogate")
         self.snapshot_at = tuple(sorted(set(self.snapshot_at)))
         self.rng = generator(self.seed, "loop")
+        # the loop's own and stateless: no state of it to checkpoint
         self.init_emitter = RandomEmitter(self.archive.genotypes.shape[1])
         self.imagined_size = 0
 
@@ -141,17 +150,17 @@ class Discovery:
         """Real evaluations left in the budget."""
         return self.budget - self.n_evals
 
-    def _ask(self, room: int) -> Proposal:
+    def _ask(self, room: int) -> tuple[Emitter, Proposal]:
         if len(self.archive) <= self.cfg.init_threshold:
-            return self.init_emitter.ask(self.archive, min(self.cfg.init_batch, room), self.rng)
-        return self.emitter.ask(self.archive, min(self.cfg.batch_size, room), self.rng)
+            return self.init_emitter, self.init_emitter.ask(self.archive, min(self.cfg.init_batch, room), self.rng)
+        return self.emitter, self.emitter.ask(self.archive, min(self.cfg.batch_size, room), self.rng)
 
     def step(self) -> dict:
         """Run one iteration; returns its metrics row."""
         room = self._room()
         # the model that proposes now is the one of the latest training call
         training_call = len(self.trainings) - 1
-        proposal = self._ask(room)
+        emitter, proposal = self._ask(room)
         self.n_model_evals += int(proposal.stats.get("model_evals", 0))
         if "imagined_size" in proposal.stats:
             self.imagined_size = int(proposal.stats["imagined_size"])
@@ -162,10 +171,11 @@ class Discovery:
 
         traj = self.evaluate(proposal.genotypes)
         desc, fit = self.task.evaluate(traj.states)
-        extra = {"outcome": final_outcome(traj.states)}
+        extra = self.task.extra(traj.states)
         if proposal.predicted is not None:
             extra["disagreement"] = proposal.predicted["disagreement"][:, None]
         status = self._add(proposal.genotypes, desc, fit, extra)
+        emitter.tell(self.archive, proposal, desc, fit, status)
         self.n_evals += len(proposal)
         if proposal.predicted is not None:
             self._keep_predictions(proposal, desc, fit, status, training_call)
@@ -291,9 +301,12 @@ class Discovery:
             "predictions": self.predictions_table(),
             "trainings": np.asarray(self.trainings, np.int64).reshape(-1, 2),
             "surrogate": None if self.surrogate is None else self.surrogate.state(),
+            "emitter": self.emitter.state(),
         }
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict, episodes: dict | None = None) -> None:
+        """Continue from :meth:`state`; ``episodes`` for a surrogate whose episode
+        buffer the state holds by reference (``daqd.checkpoint``)."""
         self.archive = self.archive.restore(state["archive"])
         self.rng = rng_from_state(state["rng"])
         it, ne, nm, isz, fin = (int(v) for v in state["counters"])
@@ -311,7 +324,8 @@ class Discovery:
         }]
         self.trainings = [tuple(int(v) for v in row) for row in np.asarray(state["trainings"])]
         if self.surrogate is not None:
-            self.surrogate.load_state(state["surrogate"])
+            self.surrogate.load_state(state["surrogate"], episodes)
+        self.emitter.load_state(state["emitter"])
 
 
 def archive_arrays(archive: Archive) -> dict[str, np.ndarray]:

@@ -112,6 +112,11 @@ def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage 
     typed = typed_sections(qd.name, task, {"sim": stage.sim, "archive": stage.archive, "discovery": stage.discovery})
     archive_cfg, loop_cfg, sim_cfg = typed["archive"], typed["discovery"], typed["sim"]
     model, start_state, model_file = load_model(model_path)
+    # imagined skills are scored as the model's own algorithm scores them (member 0 for
+    # the authors' DA-QD, the members' mean for the invariant one), unless given here
+    if "aggregate" not in (stage.discovery or {}):
+        own = (model_file.config.get("discovery") or {}).get("aggregate", loop_cfg.aggregate)
+        loop_cfg = typed["discovery"] = dataclasses.replace(loop_cfg, aggregate=own)
     imagined_eval = ImaginedEvaluator(model, start_state, loop_cfg.aggregate)
     config = {
         "task": TASK, "imagined": int(imagined), "seed": int(seed), "model": str(model_path),

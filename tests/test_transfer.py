@@ -140,3 +140,33 @@ def test_a_killed_transfer_resumes_to_the_identical_file(model_file, tmp_path, m
     assert sum(imagined) == 300 - saved  # resumed: only what the checkpoint had not done
     assert out.read_bytes() == whole.read_bytes()
     assert not ckpt.exists()
+
+
+@pytest.mark.parametrize("recorded, given, expected", [
+    (None, None, "member0"),          # a model file that records no scoring: the stage's default
+    ("mean", None, "mean"),           # the invariant DA-QD's model: scored on the members' mean
+    ("member0", None, "member0"),     # the authors' DA-QD's model
+    ("mean", "member0", "member0"),   # given in the transfer's own config: that wins
+])
+def test_imagined_skills_are_scored_as_the_models_algorithm_scores_them(model_file, tmp_path, monkeypatch,
+                                                                        recorded, given, expected):
+    import daqd.hexapod.evaluator
+    from daqd import transfer as transfer_module
+
+    _, sur = model_file
+    path = tmp_path / "model.h5"
+    write_model(path, sur, {"task": "omni", **({"discovery": {"aggregate": recorded}} if recorded else {})}, seed=0)
+    monkeypatch.setattr(daqd.hexapod.evaluator, "Evaluator", FakeSimulator)
+    modes = []
+    real_init = transfer_module.ImaginedEvaluator.__init__
+
+    def init(self, model, start_state, aggregate):
+        modes.append(aggregate)
+        real_init(self, model, start_state, aggregate)
+
+    monkeypatch.setattr(transfer_module.ImaginedEvaluator, "__init__", init)
+    discovery = {**SMALL.discovery, **({"aggregate": given} if given else {})}
+    out = transfer(path, 100, seed=0, out=tmp_path / "t.h5", workers=0, progress=False,
+                   stage=TransferStage(discovery=discovery, few_shot=3))
+    assert modes == [expected]
+    assert h5.read_file(out, "daqd.transfer").config["discovery"]["aggregate"] == expected

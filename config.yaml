@@ -58,9 +58,10 @@ invariant:
   heading_state: true          # model state in the heading frame, without x, y, yaw
   holdout_by_episode: true     # early-stopping holdout of whole episodes
   max_steps: 100000            # gradient-step cap per call: early stopping ends each call
-  mean_of_members: true        # imagined skills scored on the members' mean
+  mean_of_members: false       # true: imagined skills scored on the members' mean
   position_disagreement: true  # uncertainty = spread of the members' final positions (m)
-  max_spread: 2.0              # ... and no imagined addition that spreads more than 2 l
+  max_spread: null             # e.g. 2.0: no imagined addition that spreads more than 2 l
+  # (mean_of_members and max_spread off: at B = 1,000 they cost the ratio ~0.5; notes/learner.md)
 
 # M-QD direct model (genotype -> descriptor, fitness).
 direct:

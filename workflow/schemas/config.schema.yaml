@@ -389,7 +389,7 @@ $defs:
       mean_of_members:
         description: 'imagined skills scored on the members'' mean trajectory (discovery.aggregate: mean)'
         type: boolean
-        default: true
+        default: false
       position_disagreement:
         description: 'uncertainty = spread of the members'' final positions, also for Table I''s few-shot
           choice (ensemble.disagreement: position)'
@@ -402,7 +402,7 @@ $defs:
         - type: number
           exclusiveMinimum: 0
         - type: 'null'
-        default: 2.0
+        default: null
   navigation_trial:
     description: 'NavigationConfig of daqd.navigation.rte. One RTE navigation trial: maze, action cap,
       damage, world, GP and planner. Without damage and world (the workflow''s navigation.damages / navigation.worlds,

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# The learner issue's measurements with the model check (notes/learner.md, sessions 10-11):
+# omni DA-QD at B = 1,000 with model snapshots at 250, 500 and 750, `daqd model-check` of
+# every snapshot on 300 unselected offspring, and optionally Table I's transfer of a model.
+#   OUT=runs SEEDS="0 1" bash notes/model_check_runs.sh daqd daqd-inv inv-model-only
+#   python notes/model_check_table.py QD_RUNS runs
+# QD_RUNS: omni QD runs of the same seeds (seedS/run.h5, at least 3,000 evaluations, e.g.
+# the pipeline's results/discovery/omni/qd). Each discover appends "SETTING seedS discover
+# rc=R seconds=N" to $OUT/times.txt (wall time, one worker). Settings are the registry's
+# algorithms with sections over config.yaml (the keys as they were in session 11: the
+# invariant section's old defaults spelled out, so the settings stay what was measured).
+set -euo pipefail
+OUT=${OUT:-runs}
+SEEDS=${SEEDS:-"0 1 2"}
+WORKERS=${WORKERS:-1}
+old_inv='"mean_of_members":true,"max_spread":2.0'
+declare -A ALGO=(
+  [daqd]=daqd [daqd-refit-preserve]=daqd [daqd-refit-fresh]=daqd
+  [daqd-inv]=daqd-inv [inv-model-only]=daqd-inv [inv-cap2000]=daqd-inv [inv-authors-state]=daqd-inv
+  [inv-no-spread-limit]=daqd-inv [inv-member0]=daqd-inv
+)
+declare -A SETTINGS=(
+  [daqd]='{}'
+  [daqd-refit-preserve]='{"training":{"refit":"preserve"}}'
+  [daqd-refit-fresh]='{"training":{"refit":"fresh"}}'
+  # session 10's daqd-inv: every element on
+  [daqd-inv]="{\"invariant\":{$old_inv}}"
+  # the model's elements only (today's daqd-inv defaults)
+  [inv-model-only]='{"invariant":{"mean_of_members":false,"max_spread":null}}'
+  [inv-cap2000]="{\"invariant\":{$old_inv,\"max_steps\":2000}}"
+  [inv-authors-state]="{\"invariant\":{$old_inv,\"heading_state\":false}}"
+  [inv-no-spread-limit]='{"invariant":{"mean_of_members":true,"max_spread":null}}'
+  [inv-member0]='{"invariant":{"mean_of_members":false,"max_spread":2.0}}'
+)
+# the sections a discovery job receives, as the workflow builds them from config.yaml
+base=$(python - <<'EOF'
+import json, yaml
+c = yaml.safe_load(open("config.yaml"))
+print(json.dumps({k: c[k] for k in ("discovery", "ensemble", "training", "invariant")}
+                 | {"archive": c["tasks"]["omni"]["archive"], "sim": c["sim"]}))
+EOF
+)
+merge() { python -c 'import json,sys; a=json.loads(sys.argv[1]); [a.setdefault(k, {}).update(v) for k, v in json.loads(sys.argv[2]).items()]; print(json.dumps(a))' "$1" "$2"; }
+mkdir -p "$OUT"
+for setting in "$@"; do
+  for seed in $SEEDS; do
+    d="$OUT/$setting/seed$seed"
+    mkdir -p "$d"
+    if [ ! -e "$d/run.h5" ]; then
+      start=$(date +%s)
+      rc=0
+      daqd discover --task omni --algo "${ALGO[$setting]}" --budget 1000 --seed "$seed" --workers "$WORKERS" \
+        --threads "$WORKERS" --snapshots 250,500,750 --out "$d/run.h5" --model-out "$d/model.h5" --no-progress \
+        --config-json "$(merge "$base" "${SETTINGS[$setting]}")" > "$d/discover.log" 2>&1 || rc=$?
+      echo "$setting seed$seed discover rc=$rc seconds=$(( $(date +%s) - start ))" >> "$OUT/times.txt"
+    fi
+    [ -e "$d/check.csv" ] || daqd model-check --model "$d/model.h5" --run "$d/run.h5" --offspring 300 \
+      --workers "$WORKERS" --threads "$WORKERS" --out "$d/check.csv" > "$d/check.log" 2>&1
+    # Table I's transfer of the final model, with the pipeline's continual settings
+    if [ -n "${TRANSFER:-}" ] && [ ! -e "$d/transfer.h5" ]; then
+      daqd transfer --model "$d/model.h5" --imagined 5000 --seed "$seed" --workers "$WORKERS" --threads "$WORKERS" \
+        --out "$d/transfer.h5" --no-progress \
+        --config-json "$(python -c 'import json,yaml; c=yaml.safe_load(open("config.yaml")); print(json.dumps({"few_shot": c["continual"]["few_shot"], "sim": c["sim"], "archive": c["tasks"]["forward"]["archive"]}))')" \
+        > "$d/transfer.log" 2>&1
+    fi
+  done
+done

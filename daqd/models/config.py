@@ -58,24 +58,74 @@ def config_from_state(cls, state: dict):
     return from_dict(cls, {k: _to_plain(v) for k, v in state.items()})
 
 
+# The schedule and early stopping both models train on. The two configs keep their
+# own fields, in their own order and with their own defaults (the schema's keys and
+# order come from them), but each field is declared once, here.
+
+
+def _lr(default: float):
+    return param(default, gt=0, doc="learning rate")
+
+
+def _holdout_fraction(default: float):
+    return param(default, gt=0, lt=1, doc="fraction of the data held out for early stopping")
+
+
+def _patience(default: int):
+    return param(default, ge=1, doc="stop after this many consecutive epochs without a "
+                                    "min_improvement relative gain")
+
+
+def _min_improvement(default: float = 0.01):
+    return param(default, ge=0, doc="relative holdout-loss gain an epoch must make")
+
+
+def _max_steps(default: int):
+    return param(default, ge=1, doc="gradient steps per training call")
+
+
+# the authors' direct variant trains on the same schedule as DA-QD's model
+def _train_every_iterations():
+    return param(40, ge=1, doc="train when the iteration is a multiple of this ...")
+
+
+def _train_every_evals():
+    return param(500, ge=0, doc="... or once more than this many real evaluations "
+                                "were made since the last training")
+
+
+def training_due(iteration: int, evals_since_train: int, cfg) -> bool:
+    """Whether a surrogate trains at this iteration (the authors' schedule).
+
+    Args:
+        iteration: The loop's iteration number.
+        evals_since_train: Real evaluations observed since the last training.
+        cfg: A :class:`TrainingConfig` or :class:`DirectConfig` (anything with
+            ``train_every_iterations`` and ``train_every_evals``).
+
+    Returns:
+        True when ``iteration`` is a multiple of ``train_every_iterations`` or
+        more than ``train_every_evals`` evaluations were made since the last training.
+    """
+    return iteration % cfg.train_every_iterations == 0 or evals_since_train > cfg.train_every_evals
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """How and when DA-QD's dynamics ensemble is trained."""
 
-    lr: float = param(1e-3, gt=0, doc="learning rate")
+    lr: float = _lr(1e-3)
     batch_size: int = param(512, ge=1, doc="minibatch size per member")
-    holdout_fraction: float = param(0.1, gt=0, lt=1, doc="fraction of the data held out for early stopping")
+    holdout_fraction: float = _holdout_fraction(0.1)
     holdout_max: int = param(8092, ge=1, doc="cap on the holdout set (the authors' constant, not 8192)")
-    patience: int = param(5, ge=1, doc="stop after this many consecutive epochs without a "
-                                          "min_improvement relative gain")
-    min_improvement: float = param(0.01, ge=0, doc="relative holdout-loss gain an epoch must make")
-    max_steps: int = param(100_000, ge=1, doc="gradient steps per training call")
+    patience: int = _patience(5)
+    min_improvement: float = _min_improvement()
+    max_steps: int = _max_steps(100_000)
     holdout_split: Literal["transition", "episode"] = param(
         "transition", doc="the early-stopping holdout: random transitions (the authors'), or whole episodes, "
                           "so that a held-out skill is one the model never saw a step of")
-    train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
-    train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
-                                                "were made since the last training")
+    train_every_iterations: int = _train_every_iterations()
+    train_every_evals: int = _train_every_evals()
     refit: Literal["keep", "preserve", "fresh"] = param(
         "keep", doc="each call refits the normaliser on the whole buffer and then: keeps the weights (the "
                     "authors'; the function they compute shifts with the statistics), preserves the function "
@@ -91,17 +141,14 @@ class DirectConfig:
     """M-QD's direct surrogate (genotype -> descriptor, fitness) and its training."""
 
     hidden: int = param(64, ge=1, doc="width of the single hidden layer")
-    lr: float = param(1e-3, gt=0, doc="learning rate")
+    lr: float = _lr(1e-3)
     batch_size: int = param(32, ge=1, doc="minibatch size")
-    holdout_fraction: float = param(0.2, gt=0, lt=1, doc="fraction of the data held out for early stopping")
-    patience: int = param(2, ge=1, doc="stop after this many consecutive epochs without a "
-                                          "min_improvement relative gain")
-    min_improvement: float = param(0.01, ge=0, doc="relative holdout-loss gain an epoch must make")
-    max_steps: int = param(10_000, ge=1, doc="gradient steps per training call")
-    # the authors' direct variant trains on the same schedule as DA-QD's model
-    train_every_iterations: int = param(40, ge=1, doc="train when the iteration is a multiple of this ...")
-    train_every_evals: int = param(500, ge=0, doc="... or once more than this many real evaluations "
-                                                "were made since the last training")
+    holdout_fraction: float = _holdout_fraction(0.2)
+    patience: int = _patience(2)
+    min_improvement: float = _min_improvement()
+    max_steps: int = _max_steps(10_000)
+    train_every_iterations: int = _train_every_iterations()
+    train_every_evals: int = _train_every_evals()
 
     def __post_init__(self):
         check_bounds(self, "direct")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from daqd.hexapod.controller import targets_batch
+from daqd.models.config import training_due
 from daqd.models.direct import DirectConfig, DirectModel
 from daqd.models.ensemble import EnsembleConfig, ProbabilisticEnsemble, config_state
 from daqd.models.imagination import aggregate, disagreement, imagine
@@ -34,10 +35,6 @@ from daqd.models.training import (
 from daqd.rng import generator, rng_from_state, rng_state, torch_seed
 from daqd.tasks import get_task
 from daqd.trajectory import STATE_DIM, Trajectory
-
-
-def training_due(iteration: int, evals_since_train: int, every_iterations: int, every_evals: int) -> bool:
-    return iteration % every_iterations == 0 or evals_since_train > every_evals
 
 
 class _TrainingLog:
@@ -110,8 +107,52 @@ def _info(info: dict, n_examples: int) -> dict:
     }
 
 
-class DynamicsSurrogate:
-    """DA-QD: imagined rollouts of a probabilistic ensemble trained on every real transition."""
+class _Scheduled:
+    """The training schedule both surrogates share (``training_due``): a subclass
+    says what it trains on (``_n_examples``, ``_fit``) and which config holds the
+    schedule (``_schedule``); it keeps ``evals_since_train`` and a ``_TrainingLog``."""
+
+    def maybe_train(self, iteration: int, archive=None) -> dict | None:
+        """Train if the schedule says so and there are at least two examples.
+
+        Args:
+            iteration: The loop's iteration number.
+            archive: The real archive (M-QD's direct model learns from it; the
+                dynamics model ignores it and learns from its episode buffer).
+
+        Returns:
+            None if no training was due; otherwise ``holdout_loss``, ``steps``,
+            ``epochs`` and ``n_transitions`` (the number of training examples).
+        """
+        if self._n_examples(archive) < 2 or not training_due(iteration, self.evals_since_train, self._schedule):
+            return None
+        info, n_examples = self._fit(archive)
+        self.evals_since_train = 0
+        self.log.record(iteration, info, n_examples)
+        return _info(info, n_examples)
+
+
+class DynamicsSurrogate(_Scheduled):
+    """DA-QD: imagined rollouts of a probabilistic ensemble trained on every real transition.
+
+    The methods are the ``daqd.qd.protocols.Surrogate`` contract's.
+
+    Args:
+        task: A task or its name (``daqd.tasks``): descriptors and fitness of a trajectory.
+        start_state: The 48-D state every imagined rollout starts from.
+        ensemble_cfg: The ensemble.
+        training_cfg: Its training and schedule.
+        aggregate: Which trajectory scores a skill: ``member0`` (the authors') or
+            ``mean`` (the members' mean).
+        seed: The run's seed (weights from its "torch_init" stream).
+        rng: The "surrogate" stream; None draws it from ``seed``.
+        replay_capacity: Transitions the replay buffer keeps.
+        chunk: Genotypes per imagined batch (memory); None: all at once.
+
+    Raises:
+        ValueError: ``aggregate`` is neither ``member0`` nor ``mean``.
+        ValueError: ``task`` names no task.
+    """
 
     def __init__(
         self,
@@ -151,16 +192,16 @@ class DynamicsSurrogate:
         self.buffer.add_episodes(genotypes, trajectory.states, trajectory.actions)
         self.evals_since_train += len(genotypes)
 
-    def maybe_train(self, iteration: int, archive=None) -> dict | None:
-        cfg = self.training_cfg
-        if len(self.buffer) < 2 or not training_due(
-            iteration, self.evals_since_train, cfg.train_every_iterations, cfg.train_every_evals
-        ):
-            return None
-        info = train(self.model, self.optimizer, self.buffer, cfg, self.rng)
-        self.evals_since_train = 0
-        self.log.record(iteration, info, info["n_transitions"])
-        return _info(info, info["n_transitions"])
+    @property
+    def _schedule(self) -> TrainingConfig:
+        return self.training_cfg
+
+    def _n_examples(self, archive) -> int:
+        return len(self.buffer)
+
+    def _fit(self, archive) -> tuple[dict, int]:
+        info = train(self.model, self.optimizer, self.buffer, self.training_cfg, self.rng)
+        return info, info["n_transitions"]
 
     def model_state(self) -> dict:
         """The ensemble alone (weights, normaliser, config)."""
@@ -224,8 +265,21 @@ class DynamicsSurrogate:
         }
 
 
-class DirectSurrogate:
-    """M-QD: a direct genotype -> (descriptor, fitness) model fitted on the real archive."""
+class DirectSurrogate(_Scheduled):
+    """M-QD: a direct genotype -> (descriptor, fitness) model fitted on the real archive.
+
+    The methods are the ``daqd.qd.protocols.Surrogate`` contract's; it has no
+    uncertainty (its disagreement is 0) and no episode buffer.
+
+    Args:
+        task: A task or its name (``daqd.tasks``): the descriptor's width.
+        direct_cfg: The model, its training and schedule.
+        seed: The run's seed (weights from its "torch_init" stream).
+        rng: The "surrogate" stream; None draws it from ``seed``.
+
+    Raises:
+        ValueError: ``task`` names no task.
+    """
 
     def __init__(self, task, direct_cfg: DirectConfig = DirectConfig(), seed: int = 0, rng: np.random.Generator | None = None):
         self.task = get_task(task) if isinstance(task, str) else task
@@ -244,17 +298,17 @@ class DirectSurrogate:
         self.evals_since_train += len(genotypes)
         self.evals_seen += len(genotypes)
 
-    def maybe_train(self, iteration: int, archive) -> dict | None:
-        cfg = self.config
-        if len(archive.fitness) < 2 or not training_due(
-            iteration, self.evals_since_train, cfg.train_every_iterations, cfg.train_every_evals
-        ):
-            return None
+    @property
+    def _schedule(self) -> DirectConfig:
+        return self.config
+
+    def _n_examples(self, archive) -> int:
+        return len(archive.fitness)
+
+    def _fit(self, archive) -> tuple[dict, int]:
         info = self.model.fit(archive.genotypes, archive.descriptors, archive.fitness, self.rng)
-        self.evals_since_train = 0
-        self.log.record(iteration, info, info["n_samples"])
-        # n_transitions: the training examples, here archive members
-        return _info(info, info["n_samples"])
+        # n_transitions in the returned info: the training examples, here archive members
+        return info, info["n_samples"]
 
     def model_state(self) -> dict:
         return self.model.state()

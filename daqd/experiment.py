@@ -131,9 +131,37 @@ def discover(
     checkpoint_every_s: float = 60.0,
     budget_from: dict | None = None,
 ) -> Path:
-    """Run one discovery stage and write ``out`` (and ``model_out`` for DA-QD).
-    ``budget_from``: the transfer the budget came from (``daqd.stage_config.budget_source``),
-    recorded as the run file's ``budget_from`` attribute."""
+    """``daqd discover``: run one discovery stage to its end and write its files.
+
+    A checkpoint beside ``out`` is kept while the run goes: the same call after a
+    kill resumes from it and writes the same bytes; it is removed once every output
+    is in place.
+
+    Args:
+        task: A task name (``daqd.tasks``).
+        algo: An algorithm name (``daqd.algorithms.ALGORITHMS``).
+        budget: Real evaluations.
+        seed: The run's seed.
+        out: The run file (``daqd.run``).
+        stage: The config sections (validated for ``algo`` here).
+        snapshots: Evaluation counts at which to keep the archive (and the model).
+        workers: Simulator processes.
+        model_out: The dynamics model file; only for an algorithm that writes one.
+        progress: Show a progress bar (else a log line every ``LOG_EVERY_S``).
+        checkpoint_every_s: Seconds between checkpoints.
+        budget_from: The transfer the budget came from
+            (``daqd.stage_config.budget_source``), recorded as the run file's
+            ``budget_from`` attribute.
+
+    Returns:
+        ``out``.
+
+    Raises:
+        ConfigError: ``model_out`` for an algorithm that writes no model, or an
+            invalid config section.
+        ValueError: ``task`` or ``algo`` names none.
+        OSError: An output cannot be written (a failed checkpoint only logs a warning).
+    """
     from daqd.hexapod.evaluator import Evaluator
 
     spec = get_algorithm(algo)

@@ -129,11 +129,23 @@ def write_file(
     seed: int | None = None,
     compress: bool = True,
 ) -> Path:
-    """Write an HDF5 file atomically.
+    """Write a daqd file atomically, byte-identical for identical inputs.
 
-    ``arrays`` is a nested dict: dicts become groups, everything else a dataset.
-    ``attrs`` become root attributes (dicts and lists as JSON strings).
-    ``compress=False`` skips gzip (a checkpoint trades bytes for seconds).
+    Args:
+        path: The target; replaced only once the whole file is on disk.
+        fmt: One of :data:`FORMAT_VERSIONS` (its version is written with it).
+        arrays: A nested dict: dicts become groups, everything else a dataset.
+        attrs: Extra root attributes (dicts and lists as JSON strings).
+        config: The config, stored as the ``config_json`` attribute.
+        seed: The run's seed, stored as the ``seed`` attribute.
+        compress: False skips gzip (a checkpoint trades bytes for seconds).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: ``fmt`` is no daqd format (a bug, not bad input).
+        OSError: The file cannot be written (``daqd.atomic`` names the path).
     """
     if fmt not in FORMAT_VERSIONS:
         raise ValueError(f"unknown daqd format {fmt!r}")
@@ -236,7 +248,13 @@ class RowFile:
         return offset + start * row_bytes, (stop - start) * row_bytes, shape, dtype
 
     def write_rows(self, name: str, start: int, rows) -> None:
-        """Write ``rows`` (of the dataset's row shape and dtype) at rows ``start``..."""
+        """Write ``rows`` (of the dataset's row shape and dtype) at rows ``start``...
+
+        Raises:
+            FormatError: No such row dataset.
+            ValueError: The rows overrun the capacity or differ in shape or dtype.
+            OSError: The write failed (a full disk), naming the file.
+        """
         rows = np.asarray(rows)
         offset, size, shape, dtype = self._span(name, start, start + len(rows))
         if rows.shape[1:] != shape[1:] or rows.dtype != dtype:
@@ -251,6 +269,16 @@ class RowFile:
             raise atomic.cannot_write(e, self.path) from e
 
     def read_rows(self, name: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``start:stop`` of dataset ``name``, whether or not they were written
+        (the caller knows which are committed).
+
+        Returns:
+            An array ``(stop - start, *row_shape)`` of the dataset's dtype.
+
+        Raises:
+            FormatError: No such row dataset, or the file ends within the rows.
+            ValueError: ``start:stop`` is outside the capacity (a caller's bug).
+        """
         offset, size, shape, dtype = self._span(name, start, stop)
         out = bytearray(size)
         view, done = memoryview(out), 0
@@ -356,6 +384,9 @@ def _decode_attr(value):
 
 @dataclass
 class H5Contents:
+    """A daqd file as :func:`read_file` returns it: the root attributes, the config
+    decoded from ``config_json`` ({} if none), the seed (-1 if none) and the datasets."""
+
     path: Path
     format: str
     attrs: dict
@@ -365,7 +396,20 @@ class H5Contents:
 
 
 def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File:
-    """Open ``path`` read-only after checking it is a daqd file of ``expected`` format."""
+    """Open ``path`` read-only after checking it is a daqd file of ``expected`` format.
+
+    Args:
+        path: The file.
+        expected: The format (or formats) accepted; None accepts any daqd format.
+
+    Returns:
+        The open ``h5py.File``; the caller closes it.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        FormatError: It is not HDF5, not a daqd file, of another format than
+            ``expected``, or of another format version than this daqd reads.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, "no such file", str(path))
@@ -400,8 +444,20 @@ def open_check(path, expected: str | tuple[str, ...] | None = None) -> h5py.File
 
 
 def read_file(path, expected: str | tuple[str, ...] | None = None, datasets: bool = True) -> H5Contents:
-    """A daqd file's attributes, config and (unless ``datasets=False``: the header alone)
-    its datasets."""
+    """A daqd file's attributes, config and datasets.
+
+    Args:
+        path: The file.
+        expected: The format (or formats) accepted; None accepts any daqd format.
+        datasets: False reads the header alone (attributes and config).
+
+    Returns:
+        :class:`H5Contents`: ``data`` is the nested dict of datasets (strings decoded).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        FormatError: As :func:`open_check`.
+    """
     with open_check(path, expected) as f:
         attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
         data = _read_tree(f) if datasets else {}
@@ -416,6 +472,8 @@ def read_file(path, expected: str | tuple[str, ...] | None = None, datasets: boo
 
 
 def attr_json(attrs: dict, key: str, default: Any = None):
+    """Root attribute ``key`` decoded from JSON (as :func:`write_file` stores dicts
+    and lists); a non-string value as it is; ``default`` when absent."""
     value = attrs.get(key)
     if value is None:
         return default
@@ -448,7 +506,9 @@ class RunData:
 
 
 def parse_spec(spec) -> tuple[Path, int | None]:
-    """``"run.h5:50000"`` -> (run.h5, 50000); a plain path -> (path, None)."""
+    """Split a repertoire spec: ``"run.h5:50000"`` -> (run.h5, 50000); a plain path
+    -> (path, None). Only an all-digit tail is a snapshot, so other colons stay in
+    the path."""
     spec = str(spec)
     head, sep, tail = spec.rpartition(":")
     if sep and tail.isdigit():
@@ -457,8 +517,21 @@ def parse_spec(spec) -> tuple[Path, int | None]:
 
 
 def read_run(path, snapshot: int | None = None) -> RunData:
-    """Read the final archive of a run file, or the snapshot at ``snapshot``
-    evaluations. ``path`` may also be ``FILE:SNAPSHOT``."""
+    """Read the final archive of a run file, or one of its snapshots.
+
+    Args:
+        path: A ``daqd.run`` file, or ``FILE:SNAPSHOT`` (see :func:`parse_spec`).
+        snapshot: The snapshot's evaluation count; overrides one in ``path``.
+            None (and none in ``path``): the final archive.
+
+    Returns:
+        :class:`RunData` of that repertoire, with the run's metrics and curve.
+
+    Raises:
+        FileNotFoundError: The file does not exist.
+        FormatError: It is no ``daqd.run`` file of this version, lacks the archive,
+            metrics or their columns, or has no snapshot at ``snapshot``.
+    """
     path, spec_snapshot = parse_spec(path)
     snapshot = snapshot if snapshot is not None else spec_snapshot
     content = read_file(path, "daqd.run")

@@ -38,6 +38,13 @@ TASK = "forward"
 
 @dataclass(frozen=True)
 class TransferStage:
+    """The transfer stage's config: the ``sim``, ``archive`` and ``discovery``
+    sections of its imagined QD run (QD's), and Table I's few-shot count.
+
+    Raises:
+        ConfigError: ``few_shot`` is below 1.
+    """
+
     sim: dict = field(default_factory=dict)
     archive: dict = field(default_factory=dict)
     discovery: dict = field(default_factory=dict)
@@ -75,7 +82,14 @@ class ImaginedEvaluator:
 
 
 def load_model(path):
-    """(ensemble, start_state) from a ``daqd.dynamics_model`` file."""
+    """The ensemble, its start state and the file's contents from a
+    ``daqd.dynamics_model`` file.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        FormatError: It is no dynamics model file of this version.
+        ConfigError: Its model config is not a valid ``EnsembleConfig``.
+    """
     from daqd.models.ensemble import ProbabilisticEnsemble
 
     content = h5.read_file(path, "daqd.dynamics_model")
@@ -97,12 +111,33 @@ def _summary(fitness: np.ndarray) -> dict:
 
 def transfer(model_path, imagined: int, seed: int, out, *, stage: TransferStage = TransferStage(),
              workers: int = 1, progress: bool = True, checkpoint_every_s: float = 60.0) -> Path:
-    """Table I's DA-QD rows of one seed, written to ``out`` (``daqd.transfer``).
+    """``daqd transfer``: Table I's DA-QD rows of one seed, written to ``out`` (``daqd.transfer``).
 
     QD in imagination runs through the discovery stage's builder and loop, with its
     checkpoints beside ``out`` (``OUT.stem + ".ckpt.h5"``): a killed transfer started
     again with the same arguments and model file resumes where its imagination was
-    (at its end, once it was over) and writes the same bytes."""
+    (at its end, once it was over) and writes the same bytes.
+
+    Args:
+        model_path: The dynamics model file DA-QD's discovery wrote.
+        imagined: Imagined evaluations of QD in imagination.
+        seed: The seed of the imagined run.
+        out: The transfer file.
+        stage: Its ``sim``, ``archive``, ``discovery`` sections and few-shot count;
+            ``discovery.aggregate`` defaults to the model's own algorithm's.
+        workers: Simulator processes for the real evaluation of the imagined archive.
+        progress: Show a progress bar.
+        checkpoint_every_s: Seconds between checkpoints of the imagination.
+
+    Returns:
+        ``out``.
+
+    Raises:
+        FileNotFoundError: ``model_path`` does not exist.
+        FormatError: It is no dynamics model file of this version.
+        ConfigError: An invalid config section.
+        OSError: ``out`` cannot be written.
+    """
     from daqd.hexapod.evaluator import Evaluator
 
     out = Path(out)

@@ -32,6 +32,14 @@ def _init_weight(members: int, n_in: int, n_out: int, generator: torch.Generator
 
 
 class ProbabilisticEnsemble(torch.nn.Module):
+    """DA-QD's dynamics model, every member in one batched network.
+
+    Args:
+        config: Members, layers, log-std bounds and the state representation.
+        seed: Seeds the initial weights alone (a ``daqd.rng.torch_seed``), so that
+            they do not depend on torch's global generator.
+    """
+
     def __init__(self, config: EnsembleConfig = EnsembleConfig(), seed: int = 0):
         super().__init__()
         self.config = config
@@ -60,7 +68,13 @@ class ProbabilisticEnsemble(torch.nn.Module):
     # --- normaliser -----------------------------------------------------
 
     def fit_normaliser(self, inputs: np.ndarray, targets: np.ndarray) -> None:
-        """Standardisation statistics over all data (float64 sums, stored float32)."""
+        """Refit the standardisation statistics on all the data (float64 sums,
+        stored float32); near-constant columns keep a standard deviation of 1.
+
+        Args:
+            inputs: ``(N, in_dim)`` model inputs in physical units.
+            targets: ``(N, out_dim)`` targets in physical units.
+        """
 
         def stats(x):
             mean = x.mean(axis=0, dtype=np.float64)
@@ -116,8 +130,15 @@ class ProbabilisticEnsemble(torch.nn.Module):
     # --- forward --------------------------------------------------------
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Standardised inputs (E, B, in_dim) -> mean, log-std (E, B, out_dim) of the
-        standardised targets (Δs for the authors' state)."""
+        """Predict the Gaussian of each member.
+
+        Args:
+            x: Standardised inputs ``(E, B, in_dim)``.
+
+        Returns:
+            Mean and log-std ``(E, B, out_dim)`` of the standardised targets (Δs for
+            the authors' state), the log-std softly bounded by the config.
+        """
         h = x
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(self.layers()):
@@ -143,14 +164,37 @@ class ProbabilisticEnsemble(torch.nn.Module):
         return torch.cat([s, a], dim=-1)
 
     def predict_delta(self, s, a) -> torch.Tensor:
-        """Mean Δs (E, B, 48) in physical units; s (B, 48) or (E, B, 48), a (B, 18) or (E, B, 18)."""
+        """Each member's mean target in physical units.
+
+        Args:
+            s: Inputs' state part ``(B, S)`` (shared by every member) or ``(E, B, S)``;
+                ``S`` is 48 for the authors' state.
+            a: Actions ``(B, 18)`` or ``(E, B, 18)``.
+
+        Returns:
+            ``(E, B, out_dim)``: Δs (48) for the authors' state.
+
+        Raises:
+            ValueError: The shapes do not fit each other or the number of members.
+        """
         mean, _ = self(self.normalise_inputs(self._inputs(s, a)))
         return mean * self.target_std + self.target_mean
 
     def step(self, s, a) -> torch.Tensor:
-        """Next states (E, B, 48): every member propagates its own mean, no sampling.
-        The authors' state only (a heading-frame model is rolled out by
-        :func:`daqd.models.imagination.imagine`, which integrates the pose)."""
+        """One step of every member's own mean, no sampling.
+
+        Args:
+            s: States ``(B, 48)`` or ``(E, B, 48)``.
+            a: Actions ``(B, 18)`` or ``(E, B, 18)``.
+
+        Returns:
+            Next states ``(E, B, 48)``.
+
+        Raises:
+            ValueError: The model's state is not the authors' (a heading-frame model
+                is rolled out by :func:`daqd.models.imagination.imagine`, which
+                integrates the pose), or the shapes do not fit.
+        """
         if self.config.state != "authors":
             raise ValueError(f"step() takes the recorded state; this model's state is {self.config.state!r}")
         s = torch.as_tensor(s, dtype=torch.float32)
@@ -171,6 +215,12 @@ class ProbabilisticEnsemble(torch.nn.Module):
         }
 
     def load_state(self, state: dict) -> None:
+        """Take the weights and normaliser of :meth:`state` (a model file's ``/model``).
+
+        Raises:
+            ValueError: ``state`` is for another config (layers, members, state...).
+            ConfigError: ``state``'s config is not a valid :class:`EnsembleConfig`.
+        """
         config = config_from_state(EnsembleConfig, state["config"])
         if config != self.config:
             raise ValueError(f"model state is for {config}, this model is {self.config}")
@@ -183,11 +233,17 @@ class ProbabilisticEnsemble(torch.nn.Module):
 
     @classmethod
     def from_state(cls, state: dict) -> "ProbabilisticEnsemble":
+        """A model rebuilt from :meth:`state`, config included.
+
+        Raises:
+            ConfigError: ``state``'s config is not a valid :class:`EnsembleConfig`.
+        """
         model = cls(config_from_state(EnsembleConfig, state["config"]))
         model.load_state(state)
         return model
 
     def architecture(self) -> dict:
+        """A JSON-able description of the network (for the model file and inspect)."""
         sizes = [self.in_dim, *self.config.hidden, 2 * self.out_dim]
         return {
             "type": "probabilistic_ensemble",

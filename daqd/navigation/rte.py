@@ -156,9 +156,25 @@ def run_trial(
     progress: bool = True,
     make_sim: Callable[[NavigationConfig, Any, int], Any] | None = None,
 ) -> TrialResult:
-    """One reset-free RTE trial. ``repertoire``: (genotypes (M, 36), descriptors
-    (M, d), outcome (M, 3)) or a ``daqd.h5.RunData``. ``make_sim(config,
-    obstacles, seed)`` builds the world (default: :class:`HexapodSim`)."""
+    """One reset-free RTE trial: plan, execute, update the GP, until the goal, a
+    failure or ``config.max_actions``.
+
+    Args:
+        repertoire: ``(genotypes (M, 36), descriptors (M, d), outcome (M, 3))`` or a
+            ``daqd.h5.RunData``.
+        config: Maze, damage, world, planner, GP and stopping rules.
+        seed: The trial's seed (planner and the world's measurement noise).
+        progress: Show a progress bar.
+        make_sim: ``make_sim(config, obstacles, seed)`` builds the world (default:
+            ``daqd.hexapod.sim.HexapodSim``); tests pass a fake.
+
+    Returns:
+        The :class:`TrialResult`.
+
+    Raises:
+        InputError: The repertoire is empty or its arrays disagree.
+        MazeError: ``config.maze`` is no shipped map or map file.
+    """
     from tqdm import tqdm
 
     genotypes, descriptors, outcome = _repertoire_arrays(repertoire)
@@ -225,7 +241,13 @@ def run_trial(
 
 
 def parse_damage(damage) -> tuple[int, ...]:
-    """``"none"``/None/"" -> (); ``"1"``, 1 -> (1,); ``"1,4"``, (1, 4) -> (1, 4)."""
+    """Removed legs from a CLI or config value: ``"none"``/None/"" -> ();
+    ``"1"``, 1 -> (1,); ``"1,4"``, (1, 4) -> (1, 4). Leg ranges are checked by
+    :class:`NavigationConfig`.
+
+    Raises:
+        ConfigError: A string that is neither ``none`` nor comma-separated integers.
+    """
     if damage is None:
         return ()
     if isinstance(damage, int):
@@ -263,9 +285,34 @@ def navigate(
     label: str | None = None,
     progress: bool = True,
 ) -> TrialResult:
-    """Read a repertoire (run file, ``RUN.h5[:EVALS]``), run one trial, write
-    ``out`` (format ``daqd.navigation_trial``). ``damage``/``world`` override
-    the config's (the CLI passes them from the workflow's wildcards)."""
+    """``daqd navigate``: one RTE trial with a repertoire, written as a trial file.
+
+    Args:
+        repertoire: A run file, or ``RUN.h5:EVALS`` for one of its snapshots.
+        snapshot: The snapshot's evaluation count; overrides one in ``repertoire``.
+        config: The navigation config, or its mapping (validated here).
+        seed: The trial's seed.
+        out: The trial file to write (format ``daqd.navigation_trial``).
+        damage: Overrides the config's removed legs (as :func:`parse_damage` reads).
+        world: Overrides the config's world (the CLI passes both from the
+            workflow's wildcards, and offers only the registered worlds: an
+            unknown one is not caught here).
+        label: The repertoire's name in the summary; None: the workflow's name for
+            ``algo`` at ``snapshot``.
+        progress: Show a progress bar.
+
+    Returns:
+        The :class:`TrialResult` (also in ``out``, its summary as an attribute).
+
+    Raises:
+        ValueError: No ``out`` (a caller's bug).
+        ConfigError: The config or ``damage`` is invalid.
+        FileNotFoundError: The run file does not exist.
+        FormatError: As ``daqd.h5.read_run``.
+        InputError: The repertoire is empty or malformed.
+        MazeError: The config's maze is unknown.
+        OSError: ``out`` cannot be written.
+    """
     from daqd import h5
 
     if out is None:

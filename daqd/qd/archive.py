@@ -237,6 +237,18 @@ class UnstructuredArchive:
 
     The array properties are read-only views, valid until the next ``add``;
     copy them to keep them.
+
+    Args:
+        l: Novelty distance in descriptor units.
+        eps: Tolerance of the crowding and epsilon-dominance tests, in [0, 1).
+        k: Neighbours in the novelty score.
+        descriptor_dim: Width of a descriptor.
+        genotype_dim: Width of a genotype.
+        extra: Name -> width of the per-entry extra columns.
+
+    Raises:
+        ConfigError: ``l`` is None (not yet filled in from the task), a parameter
+            is out of range, or an extra column is reserved or has width < 1.
     """
 
     def __init__(self, l: float, eps: float, k: int, descriptor_dim: int, genotype_dim: int,
@@ -258,6 +270,9 @@ class UnstructuredArchive:
     @classmethod
     def from_config(cls, config: ArchiveConfig, descriptor_dim: int, genotype_dim: int,
                     extra: Mapping[str, int] | None = None) -> "UnstructuredArchive":
+        """An empty archive with ``config``'s rule parameters (``l`` filled in:
+        :meth:`ArchiveConfig.for_task`); the rest as the constructor's. Raises as
+        the constructor."""
         return cls(config.l, config.eps, config.k, descriptor_dim, genotype_dim, extra)
 
     def _allocate(self, capacity: int):
@@ -346,8 +361,19 @@ class UnstructuredArchive:
     def add(self, genotypes, descriptors, fitness, extra: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """Insert a batch in order, exactly as if one candidate at a time.
 
-        Returns int8 statuses ``(B,)``: 0 rejected, 1 added as novel,
-        2 replaced its nearest neighbour. Missing extra columns are stored as NaN.
+        Args:
+            genotypes: ``(B, genotype_dim)``.
+            descriptors: ``(B, descriptor_dim)``; a non-finite one is rejected.
+            fitness: ``(B,)``; a non-finite one is rejected.
+            extra: Name -> ``(B, width)`` (``(B,)`` for width 1) for some of the
+                archive's extra columns; a missing column is stored as NaN.
+
+        Returns:
+            int8 statuses ``(B,)``: 0 rejected, 1 added as novel, 2 replaced its
+            nearest neighbour.
+
+        Raises:
+            ValueError: A shape does not match, or ``extra`` names an unknown column.
         """
         g, d, f, cols = self._check_batch(genotypes, descriptors, fitness, extra)
         b = f.shape[0]
@@ -396,8 +422,20 @@ class UnstructuredArchive:
     @classmethod
     def from_state(cls, state: Mapping[str, np.ndarray], l: float, eps: float, k: int) -> "UnstructuredArchive":
         """Rebuild an archive from :meth:`state` (row order preserved, so later
-        insertions behave exactly as in the original). Every key besides
-        genotypes/descriptors/fitness is an extra column."""
+        insertions behave exactly as in the original).
+
+        Args:
+            state: ``genotypes``, ``descriptors``, ``fitness``; every other key is
+                an extra column ``(N, width)``.
+            l, eps, k: The rule parameters (the state does not hold them).
+
+        Returns:
+            The archive, its index rebuilt.
+
+        Raises:
+            ValueError: A core array is missing, or the arrays' shapes disagree.
+            ConfigError: A rule parameter is out of range (as the constructor).
+        """
         missing = [key for key in _CORE if key not in state]
         if missing:
             raise ValueError(f"archive state lacks {missing}")
@@ -425,7 +463,8 @@ class UnstructuredArchive:
         return archive
 
     def restore(self, state: Mapping[str, np.ndarray]) -> "UnstructuredArchive":
-        """A new archive with this one's rule parameters holding ``state``'s entries."""
+        """A new archive with this one's rule parameters holding ``state``'s entries
+        (the run file's ``/archive``); raises as :meth:`from_state`."""
         c = self.config
         return UnstructuredArchive.from_state(state, c.l, c.eps, c.k)
 

@@ -31,6 +31,12 @@ SOURCES = ("random", "variation", "imagination")
 
 @dataclass
 class Proposal:
+    """One generation's genotypes for real evaluation, and where they came from.
+
+    Raises:
+        ValueError: ``source`` is not one of :data:`SOURCES` (a bug in an emitter).
+    """
+
     genotypes: np.ndarray
     source: str
     #: a model's predictions for each genotype: descriptors (B, D), fitness (B,), disagreement (B,)
@@ -52,21 +58,42 @@ class Proposal:
 
 
 class Emitter(Protocol):
+    """What the loop drives each generation: ``ask``, evaluate, add, ``tell``."""
+
     def ask(self, archive, n: int, rng: np.random.Generator) -> Proposal:
-        """Propose up to ``n`` genotypes for real evaluation (an imagination
-        emitter may propose more or fewer: the loop cuts to the room left)."""
+        """Propose genotypes for real evaluation.
+
+        Args:
+            archive: The real archive (read, never changed).
+            n: How many are wanted; an imagination emitter may propose more or
+                fewer (the loop cuts to the room left; none ends the run).
+            rng: The loop's generator, the emitter's only randomness.
+
+        Returns:
+            The :class:`Proposal`.
+        """
 
     def tell(self, archive, proposal: Proposal, descriptors: np.ndarray, fitness: np.ndarray,
              status: np.ndarray) -> None:
-        """What became of ``proposal`` (as evaluated: cut to the room left) once
-        ``archive`` took it: real descriptors (B, D), fitness (B,) and the archive's
-        int8 statuses (0 rejected, 1 added, 2 replaced), in the proposal's order."""
+        """Learn what became of a proposal once the archive took it.
+
+        Args:
+            archive: The real archive after the addition.
+            proposal: As evaluated (cut to the room left).
+            descriptors: Real descriptors ``(B, D)``, in the proposal's order.
+            fitness: Real fitness ``(B,)``.
+            status: The archive's int8 statuses ``(B,)`` (0 rejected, 1 added, 2 replaced).
+        """
 
     def state(self) -> dict:
         """What the emitter keeps between generations, as data (empty if nothing)."""
 
     def load_state(self, state: dict) -> None:
-        """Continue from :meth:`state`."""
+        """Continue from :meth:`state`.
+
+        Raises:
+            ValueError: ``state`` is not one this emitter wrote.
+        """
 
 
 class Stateless:
@@ -80,6 +107,7 @@ class Stateless:
         return {}
 
     def load_state(self, state: dict) -> None:
+        """Raises ValueError unless ``state`` is empty (it is another emitter's)."""
         if state:
             raise ValueError(f"{type(self).__name__} keeps no state, given {sorted(state)}")
 

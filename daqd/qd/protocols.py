@@ -47,8 +47,20 @@ class Archive(Protocol):
     def extra(self) -> dict[str, np.ndarray]: ...
 
     def add(self, genotypes, descriptors, fitness, extra: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
-        """Insert a batch in order, as if one candidate at a time; int8 statuses
-        (0 rejected, 1 added, 2 replaced). Missing extra columns are NaN."""
+        """Insert a batch in order, as if one candidate at a time.
+
+        Args:
+            genotypes: ``(B, G)``.
+            descriptors: ``(B, D)``.
+            fitness: ``(B,)``.
+            extra: Name -> ``(B, width)`` for some extra columns; missing ones are NaN.
+
+        Returns:
+            int8 statuses ``(B,)``: 0 rejected, 1 added, 2 replaced.
+
+        Raises:
+            ValueError: A shape does not match the archive, or an extra column is unknown.
+        """
 
     def copy(self) -> "Archive":
         """An independent deep copy (the imagined archive of an iteration)."""
@@ -59,7 +71,18 @@ class Archive(Protocol):
 
     def restore(self, state: Mapping[str, np.ndarray]) -> "Archive":
         """A new archive with this one's settings holding ``state``'s entries,
-        which then behaves exactly as the archive that wrote ``state``."""
+        which then behaves exactly as the archive that wrote ``state``.
+
+        Args:
+            state: As :meth:`state` returned it (or the run file's ``/archive``).
+
+        Returns:
+            The new archive; this one is unchanged.
+
+        Raises:
+            ValueError: ``state`` is one this archive cannot hold (inconsistent
+                shapes; two elites in one grid cell).
+        """
 
 
 @runtime_checkable
@@ -67,14 +90,39 @@ class Surrogate(Protocol):
     """A model that predicts what the simulator would return."""
 
     def predict(self, genotypes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Imagined descriptors (B, D), fitness (B,) and disagreement (B,)."""
+        """What the simulator would return for each genotype, as the model believes.
+
+        Args:
+            genotypes: ``(B, G)``.
+
+        Returns:
+            Imagined descriptors ``(B, D)``, fitness ``(B,)`` and disagreement
+            ``(B,)`` (zeros for a model without an uncertainty).
+        """
 
     def observe(self, genotypes, trajectory: Trajectory, descriptors, fitness) -> None:
-        """Every real evaluation, in order."""
+        """Every real evaluation, in order (what the model learns from and what
+        counts towards the training schedule).
+
+        Args:
+            genotypes: ``(B, G)`` as evaluated.
+            trajectory: Their real episodes (``daqd.trajectory.Trajectory``).
+            descriptors: Their real descriptors ``(B, D)``.
+            fitness: Their real fitness ``(B,)``.
+        """
 
     def maybe_train(self, iteration: int, archive: Archive) -> dict | None:
-        """Train if due; return what happened (``holdout_loss``, ...) or None
-        (the loop counts the training calls from these returns)."""
+        """Train if the schedule says so (the loop counts the training calls from
+        the returns).
+
+        Args:
+            iteration: The loop's iteration number.
+            archive: The real archive after this iteration's additions.
+
+        Returns:
+            None if nothing was trained; otherwise what happened: ``holdout_loss``,
+            ``steps``, ``epochs``, ``n_transitions`` (training examples).
+        """
 
     def state(self) -> dict:
         """Everything needed to resume bit for bit, as data (numbers, strings, arrays,
@@ -82,8 +130,14 @@ class Surrogate(Protocol):
         :meth:`episode_buffer` is taken ``by_reference``, that buffer's counters only."""
 
     def load_state(self, state: dict, episodes: dict | None = None) -> None:
-        """Continue from ``state``; ``episodes`` ({states, actions}, the newest stored
-        episodes, oldest first) refill an episode buffer whose state was taken by reference."""
+        """Continue from ``state``, bit for bit.
+
+        Args:
+            state: As :meth:`state` returned it (after a checkpoint's round trip).
+            episodes: ``{states, actions}``, the newest stored episodes, oldest first,
+                to refill an episode buffer whose state was taken by reference;
+                None when the state holds the whole buffer.
+        """
 
     def episode_buffer(self):
         """The ``daqd.models.replay.ReplayBuffer`` of whole real episodes this surrogate

@@ -21,10 +21,32 @@ __all__ = ["RenderConfig", "ReplayConfig", "render"]
 def render(path, out, config: RenderConfig = RenderConfig(), indices=None, damage=None, world: str = NOMINAL_WORLD,
            repertoire=None, progress: bool = True, size: tuple[int, int] | None = None,
            fps: int | None = None) -> dict:
-    """``daqd render``: a run file (``RUN.h5[:EVALS]``) gives an animation of chosen
-    skills (one, or a sheet of several); a trial file gives its navigation replay.
-    ``size`` (width, height) and ``fps`` override those of whichever the file gives.
-    Returns what was drawn (for the log)."""
+    """``daqd render``: the animation a file calls for, by its format.
+
+    Args:
+        path: A run file (``RUN.h5[:EVALS]``): an animation of chosen skills (one, or
+            a sheet of several); or a navigation trial file: its replay.
+        out: The animation (its suffix picks the format: ``daqd.render.files.FORMATS``).
+        config: Camera, size and frame rate (``replay`` for a trial's replay).
+        indices: Run files only: the skills to draw; None picks them.
+        damage: Run files only: legs removed while the skills are replayed.
+        world: Run files only: the world the skills are replayed in.
+        repertoire: Trial files only: the repertoire the trial walked with, to
+            draw its GP's predictions.
+        progress: Show a progress bar (skills).
+        size: ``(width, height)`` overriding the config's, for either renderer.
+        fps: Frames per second overriding the config's, for either renderer.
+
+    Returns:
+        What was drawn (for the log).
+
+    Raises:
+        InputError: An unknown animation format, an option of the other kind of
+            file, an empty repertoire, skill indices out of range, a repertoire
+            that is not the trial's, or MP4 without imageio-ffmpeg.
+        FormatError: ``path`` is no daqd file, or one of another format.
+        FileNotFoundError: ``path`` does not exist.
+    """
     from daqd import h5
     from daqd.render.files import check_animation_path
     from daqd.render.replays import render_replay

@@ -66,9 +66,11 @@ for (name, seed), (RUNS, run_path) in sorted(found.items()):
                  "wraps_imagined": round(c.imagined_wrap_fraction.iloc[-1], 3) if "imagined_wrap_fraction" in c else None,
                  "wall_s": times.get((RUNS, name, seed))})
 df = pd.DataFrame(rows)
+if df.wall_s.isna().all():  # no times.txt beside the runs
+    df = df.drop(columns="wall_s")
 print(table(df))
 print()
-numeric = df.drop(columns=["seed", "wall_s"]).assign(ratio_qd=pd.to_numeric(df.ratio_qd, errors="coerce"),
+numeric = df.drop(columns=["seed", "wall_s"], errors="ignore").assign(ratio_qd=pd.to_numeric(df.ratio_qd, errors="coerce"),
                                                     ratio_size=pd.to_numeric(df.ratio_size, errors="coerce"))
 medians = numeric.groupby("setting", sort=False).median(numeric_only=True).round(2)
 medians.insert(0, "seeds", df.groupby("setting", sort=False).seed.apply(lambda s: ",".join(map(str, s))))

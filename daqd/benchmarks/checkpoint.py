@@ -12,15 +12,14 @@ actions of random genotypes (derived on load, so not stored).
 Reported beside the goals: seconds of that checkpoint, bytes on disk (main file,
 episode store: allocated blocks, the store being a sparse file with room for the
 budget), the process's peak RSS, the seconds to load the checkpoint and
-rebuild the ring, and the old full rewrite for comparison (pickle of the whole
-state, ring included, gzipped into one dataset: its bytes, and its seconds
-extrapolated from writing a 10^5-transition slice the old way).
+rebuild the ring, and the old full rewrite for comparison (the whole state, ring
+included, serialised into one dataset: its bytes, and its seconds extrapolated from
+writing a 10^5-transition slice that way).
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 import resource
 import shutil
 import tempfile
@@ -90,7 +89,9 @@ def _account(run, rng, n: int) -> None:
 
 
 def _old_rewrite(run, directory: Path, state_bytes: int) -> dict:
-    """The former checkpoint: pickle of run.state() with the ring, gzipped into one dataset."""
+    """The former checkpoint: run.state() with the ring serialised into one dataset and
+    rewritten whole (it was a pickle; timed here as the same bytes copied into one buffer,
+    so that no daqd file ever holds a pickle, even for a moment)."""
     from daqd import h5
 
     buffer = run.surrogate.buffer
@@ -99,13 +100,13 @@ def _old_rewrite(run, directory: Path, state_bytes: int) -> dict:
     # time the old way on a slice of the ring, extrapolate linearly
     s, a, s1 = (x[:100_000] for x in (buffer._s, buffer._a, buffer._s1))
     t0 = time.perf_counter()
-    blob = pickle.dumps({"states": s, "actions": a, "next_states": s1}, protocol=pickle.HIGHEST_PROTOCOL)
+    blob = b"".join(np.ascontiguousarray(x).tobytes() for x in (s, a, s1))
     h5.write_file(directory / "old.h5", "daqd.checkpoint", {"state": np.frombuffer(blob, np.uint8)})
     seconds = time.perf_counter() - t0
     (directory / "old.h5").unlink()
     return {"old_full_rewrite_bytes_estimate": int(total),
             "old_full_rewrite_seconds_estimate": seconds * total / len(blob),
-            "old_full_rewrite_peak_extra_bytes_estimate": int(2 * total)}  # state copy + pickle
+            "old_full_rewrite_peak_extra_bytes_estimate": int(2 * total)}  # state copy + serialised copy
 
 
 def run(episodes: int = EPISODES, new_evals: int = NEW_EVALS, directory=None, seed: int = 0) -> dict:

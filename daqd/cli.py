@@ -317,6 +317,11 @@ def _checkpoint_files(out) -> list:
     return [("the checkpoint of --out", ckpt), ("the checkpoint's episode store", store_path(ckpt))]
 
 
+def _checkpoint_outputs(args):
+    """extra_files of a stage that checkpoints beside --out: no inputs, the two files."""
+    return [], _checkpoint_files(args.out)
+
+
 def _algorithm_help() -> str:
     from daqd.algorithms import ALGORITHMS
 
@@ -349,7 +354,7 @@ def _add_discover(sub):
                help="seconds between resume checkpoints (default 60)"),
         NO_PROGRESS,
         CONFIG,
-    ], cmd_discover, extra_files=lambda args: ([], _checkpoint_files(args.out)),
+    ], cmd_discover, extra_files=_checkpoint_outputs,
         help=f"learn a repertoire ({', '.join(a.label for a in ALGORITHMS.values())})",
         description=(
             "Learn a skill repertoire in the pybullet hexapod. Budgets count real (simulator) "
@@ -384,7 +389,7 @@ def _add_transfer(sub):
                help="seconds between resume checkpoints of the imagination (default 60)"),
         NO_PROGRESS,
         CONFIG,
-    ], cmd_transfer, extra_files=lambda args: ([], _checkpoint_files(args.out)),
+    ], cmd_transfer, extra_files=_checkpoint_outputs,
         help="learn a forward-gait repertoire in imagination with a DA-QD model (Table I)",
         description=(
             "Continual skill acquisition (paper §V-C): QD on the forward task purely in imagination with "

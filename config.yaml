@@ -87,7 +87,7 @@ model_check:
   offspring: 300
   snapshots: [250, 500, 750]
 
-# Table I (paper V-C): the DA-QD omni model reused on the forward task.
+# Table I (paper V-C): each DA-QD omni model of Fig. 3 reused on the forward task.
 continual:
   imagined: 5000       # imagined rollouts of QD in imagination
   few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
@@ -96,7 +96,7 @@ continual:
 
 # Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
 navigation:
-  repertoires: [daqd, qd, qd_upper]   # DA-QD@B, QD@B (snapshot of the long qd run), QD@upper
+  repertoires: [daqd, daqd-inv, qd, qd_upper]   # DA-QD@B (each model), QD@B (snapshot of the long qd run), QD@upper
   qd_snapshot: null    # B for QD@B in real evaluations; null = sample_efficiency.budget.daqd
   damages: [none, 1]   # `none` or the index (0-5) of a removed leg; leg 1 = middle right
   worlds: [sim, reality-gap]

@@ -120,16 +120,25 @@ def _run_row(path) -> tuple[int, dict]:
                       "mean_return": float(run.fitness.mean()), "repertoire_size": len(run.fitness)}
 
 
-def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
-    """Refuse Table I inputs that do not belong together (``InputError``, naming the files):
+def transfer_model(config: dict) -> str:
+    """The algorithm whose dynamics model a transfer imagined with (its model file's
+    ``algo``; the authors' DA-QD for a transfer that does not record it)."""
+    return (config.get("model_config") or {}).get("algo", "daqd")
+
+
+def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> dict:
+    """Refuse Table I inputs that do not belong together (``InputError``, naming the files),
+    and return each file's model: ``{path: algorithm}``, the algorithm whose dynamics model
+    a transfer used, or a QD (Equivalent) run's paired transfer's ("" for a QD run of a
+    fixed budget and for QD (Upp. Baseline), which belong to no model):
 
     - every file once, in one role;
-    - each seed once per role (--transfer, --qd-equivalent, --qd-upper);
+    - each seed once per role and model (--transfer, --qd-equivalent, --qd-upper);
     - QD (Equivalent) and QD (Upp. Baseline) are forward-task QD runs (not an omni run,
       not DA-QD);
     - QD (Equivalent)'s budget came from the transfer it is paired with: a run written by
       ``discover --budget-from`` records that transfer (its ``budget_from`` attribute: seed,
-      imagined size, SHA-256), which must be the --transfer file of its seed, and its
+      imagined size, SHA-256), which must be a --transfer file of its seed, and its
       budget that transfer's imagined size; runs with a fixed ``--budget`` (the paper
       preset's 3,000) must all have the same budget, and the two kinds are not mixed;
     - QD (Upp. Baseline) has a fixed budget (none from a transfer);
@@ -143,13 +152,13 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
     headers = {}
     for flag, path in roles:
         headers[flag, path] = h5.read_file(path, "daqd.transfer" if flag == "--transfer" else "daqd.run", datasets=False)
+    model = {path: transfer_model(headers["--transfer", path].config) for path in transfers}
     by_seed = {}
     for path in transfers:
-        by_seed[headers["--transfer", path].seed] = path
-    for flag, paths in (("--transfer", transfers), ("--qd-equivalent", qd_equivalent), ("--qd-upper", qd_upper)):
-        check_unique([(f"seed {headers[flag, p].seed}", p) for p in paths], f"table1 {flag}")
+        by_seed.setdefault(headers["--transfer", path].seed, []).append(path)
     for flag, row in (("--qd-equivalent", "QD (Equivalent)"), ("--qd-upper", "QD (Upp. Baseline)")):
         for path in qd_equivalent if flag == "--qd-equivalent" else qd_upper:
+            model[path] = ""
             attrs = headers[flag, path].attrs
             if (attrs.get("task"), attrs.get("algo")) != ("forward", "qd"):
                 raise InputError(f"table1 {flag} {path} is a {attrs.get('task')}-task {attrs.get('algo')} run; "
@@ -160,18 +169,24 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
                                  "that is a QD (Equivalent) run; QD (Upp. Baseline) has a fixed --budget")
             if flag == "--qd-equivalent" and source is not None:
                 seed = headers[flag, path].seed
-                paired = by_seed.get(seed)  # the transfer of its own seed
-                if paired is None:
+                candidates = by_seed.get(seed, [])  # the transfers of its own seed
+                if not candidates:
                     raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from the transfer "
                                      f"{source.get('file')}, and no --transfer file is of seed {seed}")
-                if source.get("sha256") != file_sha256(paired):
+                paired = next((t for t in candidates if file_sha256(t) == source.get("sha256")), None)
+                if paired is None:
                     raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from "
-                                     f"{source.get('file')} (seed {source.get('seed')}), not from --transfer {paired} "
-                                     f"of its seed: rerun it with --budget-from {paired}")
+                                     f"{source.get('file')} (seed {source.get('seed')}), not from --transfer "
+                                     f"{' or '.join(map(str, candidates))} of its seed: rerun it with --budget-from "
+                                     "the transfer it belongs to")
                 size = int(headers["--transfer", paired].attrs["imagined_size"])
                 if int(attrs["budget"]) != size:
                     raise InputError(f"table1 --qd-equivalent {path} has budget {attrs['budget']}, but its transfer "
                                      f"{paired} imagined {size} skills")
+                model[path] = model[paired]
+    for flag, paths in (("--transfer", transfers), ("--qd-equivalent", qd_equivalent), ("--qd-upper", qd_upper)):
+        check_unique([(f"seed {headers[flag, p].seed}" + (f" of the {model[p]} model" if model[p] else ""), p)
+                      for p in paths], f"table1 {flag}")
     fixed = {p: int(headers["--qd-equivalent", p].attrs["budget"]) for p in qd_equivalent
              if h5.attr_json(headers["--qd-equivalent", p].attrs, "budget_from") is None}
     if fixed and len(fixed) < len(qd_equivalent):
@@ -186,6 +201,7 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> None:
                          "came from: QD (Equivalent) has one fixed budget, or each seed's from its transfer "
                          "(discover --budget-from)")
     check_same_config([(p, headers[f, p].config) for f, p in roles], "table1")
+    return model
 
 
 def few_shot_count(transfers) -> int | None:
@@ -206,40 +222,56 @@ def few_shot_count(transfers) -> int | None:
 
 
 def table1_long(transfers, qd_equivalent, qd_upper) -> pd.DataFrame:
-    """One row per (line of Table I, seed), with the source file; the inputs are
+    """One row per (line of Table I, model, seed), with the source file; the inputs are
     checked first (:func:`check_table1_inputs`, :func:`few_shot_count`), and the
-    few-shot row is named after the count (:func:`table1_rows`)."""
+    few-shot row is named after the count (:func:`table1_rows`). ``model`` is the
+    algorithm whose dynamics model the row's transfer imagined with ("" for rows of no
+    model: QD (Upp. Baseline), QD (Equivalent) of a fixed budget)."""
     from daqd.transfer import table_rows
 
-    check_table1_inputs(transfers, qd_equivalent, qd_upper)
+    model = check_table1_inputs(transfers, qd_equivalent, qd_upper)
     few_shot = few_shot_label(n) if (n := few_shot_count(transfers)) is not None else STORED_FEW_SHOT
     records = []
     for path in transfers:
         seed, rows = table_rows(path)
         for algorithm, values in rows.items():
             algorithm = few_shot if algorithm == STORED_FEW_SHOT else algorithm
-            records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
+            records.append({"algorithm": algorithm, "model": model[path], "seed": seed, **values, "source": str(path)})
     for algorithm, paths in (("QD (Equivalent)", qd_equivalent), ("QD (Upp. Baseline)", qd_upper)):
         for path in paths:
             seed, values = _run_row(path)
-            records.append({"algorithm": algorithm, "seed": seed, **values, "source": str(path)})
-    df = pd.DataFrame.from_records(records, columns=["algorithm", "seed", *TABLE1_VALUES, "source"])
+            records.append({"algorithm": algorithm, "model": model[path], "seed": seed, **values, "source": str(path)})
+    df = pd.DataFrame.from_records(records, columns=["algorithm", "model", "seed", *TABLE1_VALUES, "source"])
     return df.astype({c: float for c in TABLE1_VALUES})
 
 
+def _table1_order(long: pd.DataFrame) -> list[tuple[str, str]]:
+    """Table I's (row, model) pairs: one block per dynamics model in the algorithm
+    registry's order (the authors' DA-QD first), each in the paper's row order; rows of
+    no model (QD (Upp. Baseline), a fixed-budget QD (Equivalent)) in the first block."""
+    from daqd.algorithms import ALGORITHMS
+
+    models = order(set(long.model) - {""}, ALGORITHMS)
+    block = {m: i for i, m in enumerate(models)}
+    fixed = set(TABLE1_ROWS) - {STORED_FEW_SHOT}
+    # the few-shot row goes where the paper's 20-shot row is, whatever its count
+    rank = {r: i for i, r in enumerate(TABLE1_ROWS)}
+    pairs = sorted(set(zip(long.algorithm, long.model)))
+    return sorted(pairs, key=lambda p: (block.get(p[1], 0), rank.get(p[0] if p[0] in fixed else STORED_FEW_SHOT)))
+
+
 def table1(long: pd.DataFrame) -> pd.DataFrame:
-    """Medians over seeds in the paper's row order, then n_seeds and quartiles.
+    """Medians over seeds, one block of rows per dynamics model in the paper's row order
+    (:func:`_table1_order`), then n_seeds and quartiles.
 
     Cells the paper leaves as "-" (no mean for 0-shot, no repertoire size for
     the shot rows) stay empty. The few-shot row is the one ``long`` names
     (:func:`table1_long`: after the transfers' count).
     """
-    fixed = set(TABLE1_ROWS) - {STORED_FEW_SHOT}
-    named = sorted(set(long.algorithm) - fixed)
     rows = []
-    for algorithm in [named[0] if r == STORED_FEW_SHOT and len(named) == 1 else r for r in TABLE1_ROWS]:
-        group = long[long.algorithm == algorithm]
-        row = {"algorithm": algorithm}
+    for algorithm, model in _table1_order(long):
+        group = long[(long.algorithm == algorithm) & (long.model == model)]
+        row = {"algorithm": algorithm, "model": model}
         quart = {}
         for col in TABLE1_VALUES:
             values = group[col].dropna().to_numpy()
@@ -265,17 +297,18 @@ TABLE1_HEADERS = {"evaluations": "evaluations", "best_return": "best return (m)"
 
 
 def table1_markdown(table: pd.DataFrame) -> str:
-    head = ["Algorithm"]
+    head = ["Algorithm", "model"]
     for c in TABLE1_VALUES:
         head += [TABLE1_HEADERS[c], "paper"]
     lines = ["| " + " | ".join(head) + " | seeds |", "|" + "---|" * (len(head) + 1)]
     for _, r in table.iterrows():
-        cells = [r.algorithm]
+        cells = [r.algorithm, _label(r.model) if isinstance(r.model, str) and r.model else "-"]
         for i, c in enumerate(TABLE1_VALUES):
             cells += [_cell(r[c], c), _cell(_paper_row(r.algorithm)[i], c)]
         lines.append("| " + " | ".join(cells) + f" | {r.n_seeds} |")
-    note = ("\nOurs: medians over seeds (quartiles in table1.csv). Paper: medians of 10 replications "
-            "(Lim et al. 2022, Table I). Sources: table1_long.csv.\n")
+    note = ("\nOurs: medians over seeds (quartiles in table1.csv). Model: the dynamics model whose transfer "
+            "(QD in imagination on the forward task) gave the row. Paper: medians of 10 replications "
+            "(Lim et al. 2022, Table I, the authors' DA-QD). Sources: table1_long.csv.\n")
     other = [a for a in table.algorithm if a not in PAPER_TABLE1]
     if other:
         note += f"Paper beside {', '.join(other)}: its {STORED_FEW_SHOT} row.\n"

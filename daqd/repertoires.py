@@ -65,7 +65,7 @@ REPERTOIRES: dict[str, Repertoire] = {
     r.name: r
     for r in (
         Repertoire("daqd", "daqd", "final", "DA-QD@B", "tab:red"),
-        # selectable, not in the default config: it adds the invariant DA-QD's trials
+        # the invariant DA-QD's repertoire (navigation.repertoires lists it by default)
         Repertoire("daqd-inv", "daqd-inv", "final", "DA-QD (inv.)@B", "tab:olive"),
         Repertoire("qd", "qd", "at_b", "QD@B", "tab:blue"),
         Repertoire("qd_upper", "qd", "final", "QD@upper", "tab:green"),

@@ -101,7 +101,10 @@ def test_table1_rows_columns_and_medians(tmp_path):
     write_table1(transfers, equiv, upper, tmp_path / "table1.csv")
     csv = pd.read_csv(tmp_path / "table1.csv")
     assert list(csv.algorithm) == TABLE1_ROWS
-    assert list(csv.columns[:6]) == ["algorithm", "evaluations", "best_return", "mean_return", "repertoire_size", "n_seeds"]
+    assert list(csv.columns[:7]) == ["algorithm", "model", "evaluations", "best_return", "mean_return",
+                                     "repertoire_size", "n_seeds"]
+    # a transfer that does not record its model is the authors' DA-QD's; QD (Upp. Baseline) is of no model
+    assert list(csv.model.fillna("")) == ["daqd", "", "", "daqd", "daqd"]
     assert {f"{c}_{q}" for c in ("evaluations", "best_return") for q in ("q25", "q75")} <= set(csv.columns)
     row = csv.set_index("algorithm")
     assert row.loc["DA-QD", "evaluations"] == 101 and row.loc["DA-QD", "best_return"] == pytest.approx(0.1)
@@ -110,7 +113,7 @@ def test_table1_rows_columns_and_medians(tmp_path):
     assert row.loc["DA-QD (0-shot)", "best_return"] == pytest.approx(1.2)
     assert (csv.n_seeds == 3).all()
     md = (tmp_path / "table1.md").read_text()
-    assert "2,705" in md and "| DA-QD (0-shot) |" in md
+    assert "2,705" in md and "| DA-QD (0-shot) | DA-QD |" in md and "| QD (Upp. Baseline) | - |" in md
     long = pd.read_csv(tmp_path / "table1_long.csv")
     assert set(long.source) >= {str(p) for p in transfers}
 
@@ -360,12 +363,14 @@ def test_fig3_inputs_that_do_not_belong_together_are_refused(tmp_path, capsys, t
     assert not out.parent.exists()
 
 
-def _transfer(path, seed, imagined=300):
-    rows = {"DA-QD": {"evaluations": imagined, "best_return": 0.1, "mean_return": 0.05, "repertoire_size": 10},
+def _transfer(path, seed, imagined=300, model=None, best=0.1):
+    """A transfer file; ``model``: the algorithm its model file records (None: not recorded)."""
+    rows = {"DA-QD": {"evaluations": imagined, "best_return": best, "mean_return": 0.05, "repertoire_size": 10},
             "DA-QD (20-shot)": {"evaluations": 20, "best_return": 0.3, "mean_return": 0.1, "repertoire_size": None},
             "DA-QD (0-shot)": {"evaluations": 1, "best_return": 0.2, "mean_return": None, "repertoire_size": None}}
+    config = {} if model is None else {"model_config": {"algo": model}}
     h5.write_file(path, "daqd.transfer", {"x": np.zeros(1)}, attrs={"imagined_size": imagined, "summary": rows},
-                  seed=seed)
+                  config=config, seed=seed)
     return path
 
 
@@ -421,6 +426,53 @@ def test_table1_pairs_each_qd_equivalent_run_with_its_transfer(tmp_path, capsys)
     assert code == 0, err
     long = pd.read_csv(tmp_path / "table1_long.csv")
     assert sorted(long[long.algorithm == "QD (Equivalent)"].evaluations) == [300, 400]
+
+
+def _two_model_files(tmp_path):
+    """Transfers of two seeds for each of two models, each QD (Equivalent) from its own
+    transfer, one QD (Upp. Baseline) set."""
+    from daqd.stage_config import budget_source
+
+    transfers, equiv, upper = [], [], []
+    for s in range(2):
+        for model, imagined, best in (("daqd-inv", 500 + s, 0.4), ("daqd", 300 + s, 0.1)):
+            t = _transfer(tmp_path / model / f"t{s}.h5", s, imagined=imagined, model=model, best=best)
+            transfers.append(t)
+            equiv.append(write_run(tmp_path / model / f"eq{s}.h5", small_run(s, imagined, task="forward"), {},
+                                   budget_from=budget_source(t)))
+        upper.append(write_run(tmp_path / f"up{s}.h5", small_run(s, 800, task="forward"), {}))
+    return transfers, equiv, upper
+
+
+def test_table1_has_a_block_of_rows_per_model_each_qd_equivalent_beside_its_own(tmp_path, capsys):
+    transfers, equiv, upper = _two_model_files(tmp_path)
+    code, err = _aggregate(capsys, "table1", "--transfer", *transfers, "--qd-equivalent", *equiv,
+                           "--qd-upper", *upper, "--out", tmp_path / "table1.csv")
+    assert code == 0, err
+    table = pd.read_csv(tmp_path / "table1.csv", keep_default_na=False)
+    # the authors' model first (the registry's order, not the order given), in the paper's row order
+    assert list(zip(table.algorithm, table.model)) == [
+        ("DA-QD", "daqd"), ("QD (Equivalent)", "daqd"), ("QD (Upp. Baseline)", ""), ("DA-QD (20-shot)", "daqd"),
+        ("DA-QD (0-shot)", "daqd"), ("DA-QD", "daqd-inv"), ("QD (Equivalent)", "daqd-inv"),
+        ("DA-QD (20-shot)", "daqd-inv"), ("DA-QD (0-shot)", "daqd-inv")]
+    row = table.set_index(["algorithm", "model"])
+    # each QD (Equivalent) has its own transfer's budgets (medians of 300, 301 and 500, 501)
+    assert row.loc[("QD (Equivalent)", "daqd"), "evaluations"] == 300.5
+    assert row.loc[("QD (Equivalent)", "daqd-inv"), "evaluations"] == 500.5
+    assert row.loc[("DA-QD", "daqd-inv"), "best_return"] == pytest.approx(0.4)
+    assert row.loc[("DA-QD", "daqd"), "best_return"] == pytest.approx(0.1)
+    assert (table.n_seeds == 2).all()
+    md = (tmp_path / "table1.md").read_text()
+    assert "| DA-QD | DA-QD (invariant model) | 500 | 2,705 | 0.400 |" in md
+    assert "| QD (Upp. Baseline) | - | 800 |" in md
+
+
+def test_table1_refuses_a_seed_twice_for_one_model(tmp_path, capsys):
+    transfers, equiv, upper = _two_model_files(tmp_path)
+    again = _transfer(tmp_path / "again.h5", 0, model="daqd")
+    code, err = _aggregate(capsys, "table1", "--transfer", *transfers, again, "--qd-equivalent", *equiv,
+                           "--qd-upper", *upper, "--out", tmp_path / "table1.csv")
+    _refused(code, err, "again.h5", "seed 0 of the daqd model")
 
 
 @pytest.mark.parametrize("case", list(TABLE1_CASES))

@@ -38,8 +38,9 @@ PAPER_PROFILE = "workflow/profiles/slurm"
 # the rules that run through Slurm; the rest (tables, figures) are localrules
 COMPUTE_RULES = {"discover", "discover_daqd", "discover_forward", "transfer", "navigate"}
 TARGET = "results/table1.csv"
-# the compute jobs behind Table I: DA-QD's discovery, the transfer, the two forward QD runs
-TABLE1_JOBS = {"discover_daqd": 1, "transfer": 1, "discover_forward": 2}
+# the compute jobs behind Table I: each DA-QD's discovery and transfer, each one's QD
+# (Equivalent) and one QD (Upp. Baseline)
+TABLE1_JOBS = {"discover_daqd": 2, "transfer": 2, "discover_forward": 3}
 # the job cancelled mid-run: the forward QD upper baseline (only Table I depends on it, so
 # the rerun is short)
 CANCELLED = ("discover_forward", "results/discovery/forward/qd_upper/seed0/run.h5",
@@ -83,8 +84,11 @@ TABLE1_FILES = {
     TARGET,
     "results/discovery/omni/daqd/seed0/run.h5",
     "results/discovery/omni/daqd/seed0/model.h5",
-    "results/transfer/seed0/transfer.h5",
-    "results/discovery/forward/qd_equivalent/seed0/run.h5",
+    "results/transfer/daqd/seed0/transfer.h5",
+    "results/discovery/forward/qd_equivalent-daqd/seed0/run.h5",
+    "results/discovery/omni/daqd-inv/seed0/model.h5",
+    "results/transfer/daqd-inv/seed0/transfer.h5",
+    "results/discovery/forward/qd_equivalent-daqd-inv/seed0/run.h5",
     CANCELLED[1],
 }
 

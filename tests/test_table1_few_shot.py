@@ -56,7 +56,7 @@ def test_the_smoke_count_names_the_row(tmp_path):
     assert "DA-QD (20-shot)" not in set(long.algorithm) and (long.algorithm == "DA-QD (5-shot)").sum() == 2
     md = (tmp_path / "table1.md").read_text()
     # beside the paper's 20-shot numbers, and said so
-    assert "| DA-QD (5-shot) | 5 | 20 | 0.300 | 0.330 |" in md and "20-shot" not in md.split("\n\n")[0]
+    assert "| DA-QD (5-shot) | DA-QD | 5 | 20 | 0.300 | 0.330 |" in md and "20-shot" not in md.split("\n\n")[0]
     assert "Paper beside DA-QD (5-shot): its DA-QD (20-shot) row." in md
 
 

@@ -75,8 +75,13 @@ def expected_jobs(config: dict) -> dict[str, int]:
     n_nav = len(nav["repertoires"]) * len(nav["damages"]) * len(nav["worlds"]) * s
     from daqd.algorithms import ALGORITHMS
 
-    writers = sorted({"daqd"} | {a for a in algos if ALGORITHMS[a].writes_model})
+    from daqd.repertoires import REPERTOIRES
+
     checked = [a for a in algos if ALGORITHMS[a].writes_model]
+    table1_models = checked or ["daqd"]  # a transfer per dynamics model of Fig. 3
+    navigated = {REPERTOIRES[r].algorithm for r in nav["repertoires"]}
+    writers = sorted(set(table1_models) | {a for a in navigated if ALGORITHMS[a].writes_model})
+    per_model = config["continual"]["qd_equivalent"] == "imagined"
     baselines = [a for a in algos if a not in writers]
     # the long omni QD run is needed by navigation even if Fig. 3 leaves QD out
     if "qd" not in baselines and {"qd", "qd_upper"} & set(nav["repertoires"]):
@@ -86,8 +91,9 @@ def expected_jobs(config: dict) -> dict[str, int]:
         "discover_daqd": len(writers) * s,
         "model_check": len(checked) * s,
         "plot_model_check": int(bool(checked)),
-        "discover_forward": 2 * s,
-        "transfer": s,
+        # QD (Upp. Baseline), and QD (Equivalent) per model (budget from its transfer) or one fixed set
+        "discover_forward": (1 + (len(table1_models) if per_model else 1)) * s,
+        "transfer": len(table1_models) * s,
         "navigate": n_nav,
         "table1": 1,
         "sample_efficiency": 1,
@@ -153,8 +159,9 @@ def test_default_dry_run_lists_every_experiment(wf):
 
 def test_table1_target_needs_only_its_stages(wf):
     s = len(merged_config()["seeds"])
+    # both DA-QDs' models: a transfer and a QD (Equivalent) each, one QD (Upp. Baseline)
     assert dry_run(wf, "results/table1.csv") == {
-        "discover_daqd": s, "transfer": s, "discover_forward": 2 * s, "table1": 1,
+        "discover_daqd": 2 * s, "transfer": 2 * s, "discover_forward": 3 * s, "table1": 1,
     }
 
 
@@ -182,7 +189,7 @@ def test_commands_carry_the_config(wf):
     assert re.search(r"daqd discover --task omni --algo qd --budget \d+ --seed 0 --workers 2 --snapshots " + str(b), out)
     assert f"--repertoire results/discovery/omni/qd/seed0/run.h5:{b} " in out
     assert "--repertoire results/discovery/omni/qd/seed0/run.h5 " in out  # QD@upper: final archive
-    assert "--budget-from results/transfer/seed0/transfer.h5" in out
+    assert "--budget-from results/transfer/daqd/seed0/transfer.h5" in out
     assert "--config-json '{\"archive\":" in out
     # random / QD do not receive (and do not rerun for) model hyperparameters
     qd_cmd = next(l for l in out.splitlines() if "--algo qd " in l)
@@ -416,9 +423,9 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
         "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "sample_efficiency_ratio": 1,
         "plot_model_accuracy": 1, "all": 1,
     }
-    # few-shot count: transfer, then Table I (QD (Equivalent) reads the transfer file)
+    # few-shot count: each model's transfer, then Table I (QD (Equivalent) reads the transfer file)
     assert with_override("few.yaml", {"continual": {"few_shot": 3}}) == {
-        "transfer": 1, "discover_forward": 1, "table1": 1, "all": 1,
+        "transfer": 2, "discover_forward": 2, "table1": 1, "all": 1,
     }
     # the upper QD budget: one forward run and Table I
     assert with_override("upper.yaml", {"continual": {"qd_upper": 201}}) == {
@@ -444,8 +451,12 @@ def test_smoke_table1(smoke):
     df = pd.read_csv(smoke / "results/table1.csv")
     few_shot = merged_config(SMOKE)["continual"]["few_shot"]
     # the few-shot row named after the smoke preset's count, not the paper's 20
-    assert list(df["algorithm"]) == [r.replace("20-shot", f"{few_shot}-shot") for r in TABLE1_ROWS]
-    assert list(df.columns[:6]) == ["algorithm", *TABLE1_VALUES, "n_seeds"]
+    rows = [r.replace("20-shot", f"{few_shot}-shot") for r in TABLE1_ROWS]
+    # the authors' model's block in the paper's order, then the invariant model's (no QD (Upp. Baseline))
+    assert list(df["algorithm"]) == rows + [r for r in rows if r != "QD (Upp. Baseline)"]
+    assert list(df.model.fillna("")) == ["daqd", "daqd", "", "daqd", "daqd"] + ["daqd-inv"] * 4
+    df = df[df.model.fillna("daqd") == "daqd"]
+    assert list(df.columns[:7]) == ["algorithm", "model", *TABLE1_VALUES, "n_seeds"]
     for v in TABLE1_VALUES:
         assert f"{v}_q25" in df.columns and f"{v}_q75" in df.columns
     assert (df["n_seeds"] == 1).all()
@@ -464,8 +475,8 @@ def test_smoke_artefacts(smoke):
         "results/discovery/omni/daqd/seed0/run.h5": "daqd.run",
         "results/discovery/omni/daqd/seed0/model.h5": "daqd.dynamics_model",
         "results/discovery/omni/qd/seed0/run.h5": "daqd.run",
-        "results/discovery/forward/qd_equivalent/seed0/run.h5": "daqd.run",
-        "results/transfer/seed0/transfer.h5": "daqd.transfer",
+        "results/discovery/forward/qd_equivalent-daqd/seed0/run.h5": "daqd.run",
+        "results/transfer/daqd/seed0/transfer.h5": "daqd.transfer",
         "results/navigation/qd/1/reality-gap/seed0/trial.h5": "daqd.navigation_trial",
     }
     for path, fmt in formats.items():
@@ -497,7 +508,7 @@ def test_smoke_artefacts(smoke):
         assert (smoke / f"results/figures/{png}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for rule in ("discover", "transfer", "navigate"):
         assert list((smoke / "benchmarks" / rule).glob("*.tsv")), rule
-    assert (smoke / "logs/transfer/seed0.log").exists()
+    assert (smoke / "logs/transfer/daqd_seed0.log").exists()
 
 
 @pytest.mark.slow

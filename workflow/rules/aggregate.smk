@@ -2,10 +2,11 @@
 
 
 rule table1:
-    """Table I: one row per line of the paper's table, medians and quartiles over seeds."""
+    """Table I: one row per line of the paper's table and dynamics model, medians and
+    quartiles over seeds."""
     input:
-        transfer=expand(PATH.transfer, seed=SEEDS),
-        qd_equivalent=expand(PATH.forward_run, baseline="qd_equivalent", seed=SEEDS),
+        transfer=expand(PATH.transfer, algo=TABLE1_MODELS, seed=SEEDS),
+        qd_equivalent=expand(PATH.forward_run, baseline=equivalent_baselines(), seed=SEEDS),
         qd_upper=expand(PATH.forward_run, baseline="qd_upper", seed=SEEDS),
         code=stage_sources("aggregate"),
     output:

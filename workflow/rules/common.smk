@@ -46,7 +46,7 @@ PATH = SimpleNamespace(
     omni_run="results/discovery/omni/{algo}/seed{seed}/run.h5",
     model="results/discovery/omni/{algo}/seed{seed}/model.h5",
     forward_run="results/discovery/forward/{baseline}/seed{seed}/run.h5",
-    transfer="results/transfer/seed{seed}/transfer.h5",
+    transfer="results/transfer/{algo}/seed{seed}/transfer.h5",
     trial="results/navigation/{repertoire}/{damage}/{world}/seed{seed}/trial.h5",
     model_check="results/model_check/{algo}/seed{seed}.csv",
 )
@@ -58,6 +58,9 @@ BUDGET = config["sample_efficiency"]["budget"]
 # the algorithms whose job also writes a dynamics model (DA-QD: Table I reuses it)
 MODEL_WRITERS = [name for name, a in ALGORITHMS.items() if a.writes_model]
 CONTINUAL = config["continual"]
+# Table I: a transfer (and its QD (Equivalent)) per dynamics model of Fig. 3, the
+# authors' DA-QD when Fig. 3 lists none
+TABLE1_MODELS = [a for a in OMNI_ALGOS if ALGORITHMS[a].writes_model] or ["daqd"]
 NAV = config["navigation"]
 NAV_REPERTOIRES = list(NAV["repertoires"])
 NAV_DAMAGES = [str(d) for d in NAV["damages"]]
@@ -79,7 +82,7 @@ def _check_config():
     big = [s for s in SEEDS if not 0 <= s < 2**63]
     if big:
         raise WorkflowError(f"seeds: {big} outside [0, 2^63): daqd's seeds are integers in [0, 2^63)")
-    needed = set(OMNI_ALGOS) | {"daqd"} | set(NAV_ALGOS)
+    needed = set(OMNI_ALGOS) | set(TABLE1_MODELS) | set(NAV_ALGOS)
     missing = sorted(needed - set(BUDGET))
     if missing:
         raise WorkflowError(
@@ -112,7 +115,7 @@ def _check_with_package():
     from daqd.algorithms import typed_sections
 
     try:
-        for algo in sorted(set(OMNI_ALGOS) | {"daqd", "qd"} | set(NAV_ALGOS)):
+        for algo in sorted(set(OMNI_ALGOS) | set(TABLE1_MODELS) | {"qd"} | set(NAV_ALGOS)):
             typed_sections(algo, get_task("omni"), discovery_config("omni", algo))
         typed_sections("qd", get_task("forward"), discovery_config("forward", "qd"))
         from_dict(TransferStage, transfer_config())
@@ -232,24 +235,42 @@ def omni_run(algo, seed):
     return PATH.omni_run.format(algo=algo, seed=seed)
 
 
-def daqd_model(seed):
-    return PATH.model.format(algo="daqd", seed=seed)
-
-
-def transfer_file(seed):
-    return PATH.transfer.format(seed=seed)
+def transfer_file(algo, seed):
+    return PATH.transfer.format(algo=algo, seed=seed)
 
 
 def forward_run(baseline, seed):
     return PATH.forward_run.format(baseline=baseline, seed=seed)
 
 
+#: QD (Equivalent) of Table I that takes its budget from the transfer of model `algo`
+EQUIVALENT_OF = "qd_equivalent-"
+
+
+#: every forward run's name the rule accepts
+FORWARD_BASELINES = ["qd_upper", "qd_equivalent"] + [EQUIVALENT_OF + a for a in MODEL_WRITERS]
+
+
+def equivalent_baselines():
+    """The forward QD (Equivalent) runs' names: one per Table I model when the budget is
+    each transfer's imagined size (`qd_equivalent: imagined`), else one fixed-budget set."""
+    if CONTINUAL["qd_equivalent"] == "imagined":
+        return [EQUIVALENT_OF + a for a in TABLE1_MODELS]
+    return ["qd_equivalent"]
+
+
+def equivalent_model(wildcards):
+    """The model whose transfer a QD (Equivalent) run takes its budget from (None: fixed)."""
+    if wildcards.baseline.startswith(EQUIVALENT_OF):
+        return wildcards.baseline[len(EQUIVALENT_OF):]
+    return None
+
+
 def forward_inputs(wildcards):
     """QD (Equivalent) with `qd_equivalent: imagined` reads its budget from the transfer
-    file of the same seed (the imagined repertoire size)."""
-    if wildcards.baseline == "qd_equivalent" and CONTINUAL["qd_equivalent"] == "imagined":
-        return {"transfer": transfer_file(wildcards.seed)}
-    return {}
+    of its model and seed (the imagined repertoire size)."""
+    algo = equivalent_model(wildcards)
+    return {"transfer": transfer_file(algo, wildcards.seed)} if algo else {}
 
 
 def forward_budget_args(wildcards):
@@ -257,8 +278,9 @@ def forward_budget_args(wildcards):
     # so a budget change would not rerun the job)
     if wildcards.baseline == "qd_upper":
         return f"--budget {CONTINUAL['qd_upper']}"
-    if CONTINUAL["qd_equivalent"] == "imagined":
-        return f"--budget-from {transfer_file(wildcards.seed)}"
+    algo = equivalent_model(wildcards)
+    if algo:
+        return f"--budget-from {transfer_file(algo, wildcards.seed)}"
     return f"--budget {CONTINUAL['qd_equivalent']}"
 
 

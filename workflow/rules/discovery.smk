@@ -76,7 +76,7 @@ rule discover_forward:
     benchmark:
         "benchmarks/discover/forward_{baseline}_seed{seed}.tsv"
     wildcard_constraints:
-        baseline=r"qd_equivalent|qd_upper",
+        baseline=_one_of(FORWARD_BASELINES),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS

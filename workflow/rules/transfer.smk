@@ -1,17 +1,20 @@
-# Continual acquisition (Table I): QD in imagination on the forward task with the DA-QD
-# omni dynamics model, evaluation of the imagined repertoire, 0-shot and few-shot.
+# Continual acquisition (Table I): QD in imagination on the forward task with an omni
+# dynamics model (of each DA-QD of Fig. 3), evaluation of the imagined repertoire, 0-shot
+# and few-shot.
 
 
 rule transfer:
     input:
-        model=lambda wc: daqd_model(wc.seed),
+        model=PATH.model,
         code=stage_sources("transfer"),
     output:
         transfer=PATH.transfer,
     log:
-        "logs/transfer/seed{seed}.log",
+        "logs/transfer/{algo}_seed{seed}.log",
     benchmark:
-        "benchmarks/transfer/seed{seed}.tsv"
+        "benchmarks/transfer/{algo}_seed{seed}.tsv"
+    wildcard_constraints:
+        algo=_one_of(MODEL_WRITERS),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS

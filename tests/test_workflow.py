@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from workflows import PAPER, REPO, SMOKE, copy_workflow, sha256, snakemake
+from workflows import BUDGET3000, PAPER, REPO, SMOKE, copy_workflow, sha256, snakemake
 TABLE1_ROWS = ["DA-QD", "QD (Equivalent)", "QD (Upp. Baseline)", "DA-QD (20-shot)", "DA-QD (0-shot)"]
 TABLE1_VALUES = ["evaluations", "best_return", "mean_return", "repertoire_size"]
 
@@ -165,9 +165,21 @@ def test_table1_target_needs_only_its_stages(wf):
     }
 
 
-@pytest.mark.parametrize("preset", [SMOKE, PAPER])
+@pytest.mark.parametrize("preset", [SMOKE, PAPER, BUDGET3000])
 def test_presets_validate_and_build(wf, preset):
     assert dry_run(wf, "--configfile", preset) == expected_jobs(merged_config(preset))
+
+
+def test_budget3000_preset_runs_qd_as_the_default_pipeline_does(wf):
+    """Its QD runs are the default's (so they can be copied over): the same command."""
+    def qd_commands(*args):
+        out = snakemake(wf, "results/sample_efficiency_ratio.csv", "-n", "-p", "-c2", *args).stdout
+        return sorted(l.strip() for l in out.splitlines() if "daqd discover" in l and "--algo qd " in l)
+
+    default = qd_commands()
+    assert len(default) == 3 and qd_commands("--configfile", BUDGET3000) == default
+    cfg = merged_config(BUDGET3000)
+    assert cfg["sample_efficiency"]["budget"]["daqd-inv"] == cfg["sample_efficiency"]["budget"]["daqd"] == 3000
 
 
 def test_paper_preset_holds_the_paper_budgets():

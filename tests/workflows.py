@@ -14,6 +14,7 @@ from files import sha256
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = "workflow/presets/smoke.yaml"
 PAPER = "workflow/presets/paper.yaml"
+BUDGET3000 = "workflow/presets/budget3000.yaml"
 
 
 def env(extra: dict | None = None) -> dict:

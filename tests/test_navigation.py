@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from numba import njit
@@ -13,7 +15,7 @@ from daqd.navigation.maze import MazeError, load_maze, parse_maze, segment_hits,
 from daqd.navigation import mt
 from daqd.navigation.mcts import MCTSConfig, Planner
 from daqd.navigation.pose import compose as pose_compose
-from daqd.navigation.rte import NavigationConfig, parse_damage, relative_outcome, run_trial
+from daqd.navigation.rte import NavigationConfig, navigate, parse_damage, relative_outcome, run_trial
 
 # -- helpers ---------------------------------------------------------------------------
 
@@ -353,6 +355,11 @@ def test_mcts_config_checks():
     assert cfg.damage == (1, 4) and cfg.mcts.trees == 1
     with pytest.raises(ConfigError, match="leg indices"):
         NavigationConfig(damage=(6,))
+    # a world given past from_dict (navigate(world=...) replaces it) is checked too, before any trial
+    with pytest.raises(ConfigError, match="unknown world 'mars'.*'sim', 'reality-gap'"):
+        replace(cfg, world="mars")
+    with pytest.raises(ConfigError, match="unknown world"):
+        navigate("no-such-run.h5", out="t.h5", world="mars")
     assert parse_damage("none") == () and parse_damage("1") == (1,) and parse_damage("1,4") == (1, 4)
 
 

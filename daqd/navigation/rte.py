@@ -68,6 +68,9 @@ class NavigationConfig:
 
     def __post_init__(self):
         check_bounds(self, "navigation")
+        # from_dict checks the Literal; this also catches a world given to the constructor
+        # or through dataclasses.replace (navigate(world=...))
+        require(self.world in WORLDS, f"navigation.world: unknown world {self.world!r}; choose one of {list(WORLDS)}")
         legs = tuple(self.damage)
         require(all(0 <= leg < N_LEGS for leg in legs),
                 f"navigation.damage: leg indices must be in 0..{N_LEGS - 1}, got {list(legs)}")
@@ -294,9 +297,7 @@ def navigate(
         seed: The trial's seed.
         out: The trial file to write (format ``daqd.navigation_trial``).
         damage: Overrides the config's removed legs (as :func:`parse_damage` reads).
-        world: Overrides the config's world (the CLI passes both from the
-            workflow's wildcards, and offers only the registered worlds: an
-            unknown one is not caught here).
+        world: Overrides the config's world (a name of ``daqd.repertoires.WORLDS``).
         label: The repertoire's name in the summary; None: the workflow's name for
             ``algo`` at ``snapshot``.
         progress: Show a progress bar.
@@ -306,7 +307,7 @@ def navigate(
 
     Raises:
         ValueError: No ``out`` (a caller's bug).
-        ConfigError: The config or ``damage`` is invalid.
+        ConfigError: The config, ``damage`` or ``world`` is invalid.
         FileNotFoundError: The run file does not exist.
         FormatError: As ``daqd.h5.read_run``.
         InputError: The repertoire is empty or malformed.

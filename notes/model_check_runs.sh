@@ -18,6 +18,7 @@ declare -A ALGO=(
   [daqd]=daqd [daqd-refit-preserve]=daqd [daqd-refit-fresh]=daqd
   [daqd-inv]=daqd-inv [inv-model-only]=daqd-inv [inv-cap2000]=daqd-inv [inv-authors-state]=daqd-inv
   [inv-no-spread-limit]=daqd-inv [inv-member0]=daqd-inv
+  [daqd-train200]=daqd [inv-train200]=daqd-inv
 )
 declare -A SETTINGS=(
   [daqd]='{}'
@@ -31,6 +32,10 @@ declare -A SETTINGS=(
   [inv-authors-state]="{\"invariant\":{$old_inv,\"heading_state\":false}}"
   [inv-no-spread-limit]='{"invariant":{"mean_of_members":true,"max_spread":null}}'
   [inv-member0]='{"invariant":{"mean_of_members":false,"max_spread":2.0}}'
+  # session 12: a training call every 200 real evaluations instead of 500 (five calls in
+  # a 1,000-evaluation run instead of two), today's defaults otherwise
+  [daqd-train200]='{"training":{"train_every_evals":200}}'
+  [inv-train200]='{"training":{"train_every_evals":200}}'
 )
 # the sections a discovery job receives, as the workflow builds them from config.yaml
 base=$(python - <<'EOF'

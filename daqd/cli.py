@@ -435,7 +435,7 @@ def _add_model_check(sub):
 def cmd_navigate(args):
     from daqd.navigation.rte import navigate
 
-    _threads(1)
+    # (no torch thread setting: a trial never imports torch, whose import alone is ~2 s a job)
     navigate(args.repertoire, damage=args.damage, world=args.world, seed=args.seed, out=args.out,
              config=_stage_config(args), progress=not args.no_progress)
     print(args.out)

@@ -502,3 +502,32 @@ def test_removing_every_leg_is_refused_by_name():
     with pytest.raises(ConfigError, match="all 6 legs"):
         from_dict(NavigationConfig, {"damage": [0, 1, 2, 3, 4, 5]})
     assert from_dict(NavigationConfig, {"damage": [0, 1, 2, 3, 4]}).damage == (0, 1, 2, 3, 4)
+
+
+def test_a_navigation_job_does_not_import_torch(tmp_path):
+    """A trial has no use for torch, whose import alone is seconds of each of the
+    pipeline's navigation jobs: `daqd navigate` runs without importing it."""
+    import subprocess
+    import sys
+
+    from daqd.experiment import write_run
+
+    from fakes import fake_run
+
+    fake = fake_run("qd", 120, 0)  # genotypes in [0, 1]: real controllers for the simulator
+    while not fake.finished:
+        fake.step()
+    run = write_run(tmp_path / "run.h5", fake, {})
+    script = (
+        "import sys\n"
+        "from daqd.cli import main\n"
+        f"code = main(['navigate', '--repertoire', {str(run)!r}, '--out', {str(tmp_path / 'trial.h5')!r},"
+        " '--no-progress', '--config-json', '{\"maze\": \"open\", \"max_actions\": 2,"
+        " \"mcts\": {\"trees\": 1, \"iterations\": 50}}'])\n"
+        "assert code in (0, None), code\n"
+        "print('torch' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "trial.h5").exists()

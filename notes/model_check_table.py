@@ -4,7 +4,9 @@ one row per measured run, then the median over seeds of each setting.
     python notes/model_check_table.py QD_RUNS RUNS [RUNS ...]
 
 Each RUNS holds SETTING/seedS/{run.h5, check.csv} and times.txt (lines "SETTING seedS
-discover rc=0 seconds=N"); QD_RUNS holds seedS/run.h5 of QD on the same seeds (a setting
+discover rc=0 seconds=N"), or is a pipeline's results/ directory (discovery/omni/ALGO/seedS/
+run.h5 and model_check/ALGO/seedS.csv; the wall time from ../benchmarks/discover/); QD_RUNS
+holds seedS/run.h5 of QD on the same seeds, e.g. results/discovery/omni/qd (a setting
 and seed found in two RUNS: the first one's). Columns: final size
 and QD-score, the ratio against QD (same seed), true-positive rate, the model check of the
 first and the last model (median error in l, member 0 and members' mean, slope, the
@@ -44,10 +46,17 @@ for RUNS in ALL_RUNS:
                 times.setdefault((RUNS, m[1], int(m[2])), int(m[3]))
     for run_path in sorted(RUNS.glob("*/seed*/run.h5")):
         if (run_path.parent / "check.csv").exists():
-            found.setdefault((run_path.parent.parent.name, int(run_path.parent.name[4:])), (RUNS, run_path))
+            found.setdefault((run_path.parent.parent.name, int(run_path.parent.name[4:])), (RUNS, run_path, run_path.parent / "check.csv"))
+    # a pipeline's results/: every omni run with a model check
+    for check in sorted(RUNS.glob("model_check/*/seed*.csv")):
+        algo, seed = check.parent.name, int(check.stem[4:])
+        run_path = RUNS / "discovery/omni" / algo / f"seed{seed}/run.h5"
+        bench = RUNS.parent / "benchmarks/discover" / f"omni_{algo}_seed{seed}.tsv"
+        if bench.exists():
+            times[(RUNS, algo, seed)] = round(float(bench.read_text().splitlines()[1].split("\t")[0]))
+        found.setdefault((algo, seed), (RUNS, run_path, check))
 rows = []
-for (name, seed), (RUNS, run_path) in sorted(found.items()):
-    check = run_path.parent / "check.csv"
+for (name, seed), (RUNS, run_path, check) in sorted(found.items()):
     run = h5.read_run(run_path)
     qd = QD_RUNS / f"seed{seed}/run.h5"
     r = sample_efficiency_ratio(pd.concat([curve_frame(run_path), curve_frame(qd)], ignore_index=True))

@@ -80,7 +80,8 @@ sample_efficiency:
     map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
 
-# daqd model-check: each dynamics model of Fig. 3 on offspring it did not choose, at these
+# daqd model-check: each model of Fig. 3 (M-QD's direct model, the DA-QDs' dynamics models) on
+# offspring it did not choose, at these
 # real-evaluation counts (snapshots of the model; a snapshot does not change the run) and
 # at the end. results/model_check/{algo}/seed{S}.csv, results/figures/model_check.png.
 model_check:

@@ -348,7 +348,8 @@ def _add_discover(sub):
                     "the model in force then: inside a batch the model that chose that batch, at a "
                     "batch's end the model trained after it"),
         Option("--model-out", role="out",
-               help="DA-QD only: write the dynamics model here (format daqd.dynamics_model); "
+               help="model-based algorithms only: write the model here (DA-QD: format "
+                    "daqd.dynamics_model; M-QD: daqd.direct_model); "
                     "M-QD and DA-QD runs also keep their prediction records in OUT"),
         Option("--checkpoint-every", type=_seconds, default=60.0, metavar="SECONDS",
                help="seconds between resume checkpoints (default 60)"),
@@ -413,8 +414,9 @@ def cmd_model_check(args):
 
 def _add_model_check(sub):
     _stage(sub, "model-check", [
-        Option("--model", required=True, role="in", help="the run's dynamics-model file (daqd.dynamics_model)"),
-        Option("--run", required=True, role="in", help="the DA-QD run file the model was learnt in (daqd.run)"),
+        Option("--model", required=True, role="in",
+               help="the run's model file (daqd.dynamics_model, or M-QD's daqd.direct_model)"),
+        Option("--run", required=True, role="in", help="the DA-QD or M-QD run file the model was learnt in (daqd.run)"),
         Option("--offspring", type=_positive_int, default=300, help="genotypes to check (default 300)"),
         _worker_options("simulator processes"),
         OUT(help="CSV to write"),

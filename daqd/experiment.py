@@ -146,7 +146,8 @@ def discover(
         stage: The config sections (validated for ``algo`` here).
         snapshots: Evaluation counts at which to keep the archive (and the model).
         workers: Simulator processes.
-        model_out: The dynamics model file; only for an algorithm that writes one.
+        model_out: The model file (a DA-QD's dynamics model, M-QD's direct model); only
+            for a model-based algorithm.
         progress: Show a progress bar (else a log line every ``LOG_EVERY_S``).
         checkpoint_every_s: Seconds between checkpoints.
         budget_from: The transfer the budget came from
@@ -157,7 +158,7 @@ def discover(
         ``out``.
 
     Raises:
-        ConfigError: ``model_out`` for an algorithm that writes no model, or an
+        ConfigError: ``model_out`` for an algorithm that trains no model, or an
             invalid config section.
         ValueError: ``task`` or ``algo`` names none.
         OSError: An output cannot be written (a failed checkpoint only logs a warning).
@@ -165,9 +166,10 @@ def discover(
     from daqd.hexapod.evaluator import Evaluator
 
     spec = get_algorithm(algo)
-    if model_out is not None and not spec.writes_model:
-        writers = [a.name for a in ALGORITHMS.values() if a.writes_model]
-        raise ConfigError(f"--model-out is only meaningful for --algo {' or '.join(writers)} (the dynamics model)")
+    if model_out is not None and not spec.model_based:
+        writers = [a.name for a in ALGORITHMS.values() if a.model_based]
+        raise ConfigError(f"--model-out is only meaningful for a model-based --algo ({', '.join(writers)}): "
+                          f"{algo} trains no model")
     out = Path(out)
     typed = stage.typed(task, algo)
     config = resolved_config(task, algo, budget, seed, snapshots, typed)
@@ -267,16 +269,18 @@ def write_run(out: Path, run: Discovery, config: dict, budget_from: dict | None 
 
 
 def write_model(path, surrogate, config: dict, seed: int, snapshots: dict | None = None) -> Path:
-    """The dynamics-model file: weights, normaliser, architecture, start state,
-    training history, and the model as it stood at each snapshot count."""
+    """The model file (the surrogate's ``MODEL_FORMAT``: ``daqd.dynamics_model`` or
+    ``daqd.direct_model``): weights, normaliser, architecture, the start state (a
+    dynamics model's), training history, and the model as it stood at each snapshot count."""
     summary = surrogate.summary()
     arrays = surrogate.model_arrays()
     if snapshots:
         arrays["snapshots"] = {f"eval_{k}": v for k, v in sorted(snapshots.items())}
     attrs = {
         "architecture": summary["architecture"],
-        "transitions_seen": int(summary["transitions_seen"]),
+        # a direct model learns from archive members, not transitions
+        "transitions_seen": int(summary.get("transitions_seen", 0)),
         "trainings": int(summary["trainings"]),
         "task": config["task"],
     }
-    return h5.write_file(path, "daqd.dynamics_model", arrays, attrs=attrs, config=config, seed=seed)
+    return h5.write_file(path, surrogate.MODEL_FORMAT, arrays, attrs=attrs, config=config, seed=seed)

@@ -46,6 +46,8 @@ FORMAT_VERSIONS = {
     # 2: weights initialised from the run's own torch stream
     # 3: states with body-frame base velocities (DART's); the config's state and disagreement
     "daqd.dynamics_model": 3,
+    # M-QD's direct model (genotype -> fitness, descriptor), for the model check
+    "daqd.direct_model": 1,
     "daqd.transfer": 1,
     "daqd.navigation_trial": 1,
     # 3: incremental: a main file (the state without the replay ring) + an episode store (RowFile)

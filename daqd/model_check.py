@@ -1,4 +1,5 @@
-"""The dynamics model on skills it did not choose.
+"""A run's model on skills it did not choose: a DA-QD's dynamics model, or M-QD's direct
+model (genotype -> descriptor), which has only the columns that need no rollout.
 
 A run's prediction records (``/predictions``) only hold the skills its model picked, and
 novelty selection picks exactly the over-predictions, so they cannot say whether the model
@@ -21,6 +22,9 @@ model, one row:
   vector wraps (jumps at |angle| = pi) at least once in the real episode and in member 0's
   imagined one. The authors' model sees the rotation vector as an input and predicts its
   change, so a wrap is a discontinuity it has to learn.
+
+M-QD's direct model predicts the descriptor itself: no members, no disagreement, no start
+to move, no rollout, so those columns are empty (NaN) in its rows.
 """
 
 from __future__ import annotations
@@ -114,6 +118,40 @@ def check_model(model, start_state, genotypes, real_states, task, l: float, aggr
     }
 
 
+def check_direct(model, genotypes, real_states, task, l: float) -> dict:
+    """:func:`check_model`'s row for a direct model (module docstring): the error and the
+    slope, the displacement read from the descriptor (the omni descriptor is the final
+    position over ``task.position_scale``)."""
+    real_desc = task.descriptor(real_states)
+    pred_desc, _ = model.predict(genotypes)
+    err = np.linalg.norm(pred_desc - real_desc, axis=-1) / l
+    real_d = real_states[:, -1, POS][:, :2] - real_states[:, 0, POS][:, :2]
+    nan = float("nan")
+    slope = pred_norm = nan
+    if task.position_scale and real_desc.shape[-1] == 2:
+        pred_d = (pred_desc - task.descriptor(real_states[:, :1])) * task.position_scale
+        slope = float(np.sum(pred_d * real_d) / np.sum(real_d * real_d))
+        pred_norm = float(np.median(np.linalg.norm(pred_d, axis=-1)))
+    return {
+        "offspring": len(genotypes),
+        "error_median_l": float(np.median(err)),
+        "error_member0_median_l": nan,
+        "error_mean_median_l": nan,
+        "slope": slope,
+        "disagreement_spearman": nan,
+        "shift_violation_median_l": nan,
+        "turn_violation_median_l": nan,
+        "real_displacement_median": float(np.median(np.linalg.norm(real_d, axis=-1))),
+        "predicted_displacement_median": pred_norm,
+        "real_wrap_fraction": float(np.mean(rotvec_wraps(real_states) > 0)),
+        "imagined_wrap_fraction": nan,
+    }
+
+
+#: the model files the check reads
+MODEL_FORMATS = ("daqd.dynamics_model", "daqd.direct_model")
+
+
 def breed(run, n: int, seed: int) -> np.ndarray:
     """``n`` offspring of the run's final archive by the loop's variation and its config."""
     from daqd.qd.discovery import DiscoveryConfig
@@ -129,17 +167,19 @@ def model_check(model_path, run_path, out, *, cfg: ModelCheckConfig = ModelCheck
     from daqd.atomic import write_text
     from daqd.hexapod.evaluator import Evaluator
     from daqd.hexapod.sim import SimConfig
+    from daqd.models.direct import DirectModel
     from daqd.models.ensemble import ProbabilisticEnsemble
 
     run = h5.read_run(run_path)
-    content = h5.read_file(model_path, "daqd.dynamics_model")
+    content = h5.read_file(model_path, MODEL_FORMATS)
     if content.seed != run.seed or content.config.get("algo") != run.algo:
         raise h5.FormatError(f"{model_path} (algo {content.config.get('algo')!r}, seed {content.seed}) is not the "
                              f"model of {run_path} (algo {run.algo!r}, seed {run.seed})")
     task = get_task(run.task)
     l = float(run.config["archive"]["l"])
     aggregate = (run.config.get("discovery") or {}).get("aggregate", "member0")
-    start = np.asarray(content.data["start_state"], np.float64)
+    direct = content.format == "daqd.direct_model"
+    start = None if direct else np.asarray(content.data["start_state"], np.float64)
     models = {int(k.split("_")[1]): v for k, v in content.data.get("snapshots", {}).items()}
     models[run.n_evals] = content.data["model"]
 
@@ -149,9 +189,12 @@ def model_check(model_path, run_path, out, *, cfg: ModelCheckConfig = ModelCheck
         real = evaluator.evaluate(genotypes).states
     rows = []
     for n_evals in sorted(models):
-        model = ProbabilisticEnsemble.from_state(models[n_evals])
-        rows.append({"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals,
-                     **check_model(model, start, genotypes, real, task, l, aggregate),
+        if direct:
+            row = check_direct(DirectModel.from_state(models[n_evals]), genotypes, real, task, l)
+        else:
+            row = check_model(ProbabilisticEnsemble.from_state(models[n_evals]), start, genotypes, real, task, l,
+                              aggregate)
+        rows.append({"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, **row,
                      "run": str(run_path), "model": str(model_path)})
     table = pd.DataFrame(rows, columns=list(COLUMNS))
     return write_text(out, table.to_csv(index=False))

@@ -237,6 +237,11 @@ def test_outputs_that_cannot_be_written_are_refused_before_compute(tmp_path, cap
     assert "is a file, not a directory" in capsys.readouterr().err
     assert main(base + ["--algo", "daqd", "--out", str(tmp_path / "r.h5"), "--model-out", str(tmp_path)]) == 2
     assert "--model-out" in capsys.readouterr().err
+    # a model file from an algorithm that trains none (M-QD and the DA-QDs write one)
+    assert main(base + ["--out", str(tmp_path / "q.h5"), "--model-out", str(tmp_path / "m.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "qd trains no model" in err and "mqd, daqd, daqd-inv" in err
+    assert not (tmp_path / "q.h5").exists() and not (tmp_path / "m.h5").exists()
     if os.geteuid() != 0:  # root may write anywhere
         locked = tmp_path / "locked"
         locked.mkdir(mode=0o500)

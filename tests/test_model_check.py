@@ -4,10 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from daqd.algorithms import typed_sections
+from daqd.algorithms import sections_of, typed_sections
 from daqd.experiment import build_run, resolved_config, write_model, write_run
 from daqd.hexapod.controller import targets_batch
-from daqd.model_check import COLUMNS, ModelCheckConfig, check_model, model_check
+from daqd.model_check import COLUMNS, ModelCheckConfig, check_direct, check_model, model_check
 from daqd.tasks import get_task
 from daqd.trajectory import POS, ROTVEC, Trajectory
 
@@ -16,6 +16,7 @@ from fakes import fake_states
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 OMNI = get_task("omni")
 TINY = {"ensemble": {"hidden": [8, 8]}, "training": {"max_steps": 20}, "invariant": {"max_steps": 20},
+        "direct": {"hidden": 8, "max_steps": 50, "train_every_evals": 100},
         "discovery": {"max_imagined_generations": 2, "batch_size": 50, "min_imagined_additions": 10}}
 
 
@@ -24,7 +25,7 @@ def robot(params):
 
 
 def tiny_run(tmp_path, algo, snapshots=(150,)):
-    typed = typed_sections(algo, OMNI, {k: v for k, v in TINY.items() if k != "invariant" or algo == "daqd-inv"})
+    typed = typed_sections(algo, OMNI, {k: v for k, v in TINY.items() if k in sections_of(algo)})
     run = build_run(algo, "omni", typed, evaluate=robot, start_state=np.zeros(48), seed=0, budget=300,
                     snapshot_at=snapshots, snapshot_models=True)
     while not run.finished:
@@ -84,6 +85,43 @@ def test_check_model_measures_known_errors():
     assert row["turn_violation_median_l"] > 0  # its displacement does not turn with the start
 
 
+@pytest.mark.slow
+def test_model_check_of_m_qd_s_direct_model(tmp_path):
+    """M-QD writes its direct model (genotype -> descriptor) with --model-out; the check
+    gives the error and the slope at each snapshot, and leaves what needs members, a
+    start state or a rollout empty."""
+    from daqd import h5
+
+    run_path, model_path, run = tiny_run(tmp_path, "mqd")
+    content = h5.read_file(model_path)
+    assert content.format == "daqd.direct_model" and sorted(content.data["snapshots"]) == ["eval_150"]
+    table = pd.read_csv(model_check(model_path, run_path, tmp_path / "check.csv", cfg=ModelCheckConfig(offspring=12)))
+    assert list(table.columns) == list(COLUMNS) and list(table.n_evals) == [150, 300]
+    assert np.isfinite(table.error_median_l).all() and np.isfinite(table.slope).all()
+    empty = ["error_member0_median_l", "error_mean_median_l", "disagreement_spearman", "shift_violation_median_l",
+             "turn_violation_median_l", "imagined_wrap_fraction"]
+    assert table[empty].isna().all().all()
+    # the snapshot is the model as it stood at 150 evaluations, not the final one
+    assert table.error_median_l.iloc[0] != table.error_median_l.iloc[1]
+
+
+def test_check_direct_measures_known_errors():
+    """A direct model that predicts twice the real displacement: slope 2, and an error of
+    the real displacement in descriptor units."""
+    real = fake_states(np.random.default_rng(0).random((20, 36)))
+    start_desc = OMNI.descriptor(real[:, :1])
+
+    class Doubling:
+        def predict(self, genotypes):
+            return start_desc + 2 * (OMNI.descriptor(real) - start_desc), np.zeros(len(genotypes))
+
+    row = check_direct(Doubling(), np.zeros((20, 36)), real, OMNI, 0.015)
+    d = real[:, -1, POS][:, :2] - real[:, 0, POS][:, :2]
+    assert row["slope"] == pytest.approx(2.0)
+    assert row["error_median_l"] == pytest.approx(np.median(np.linalg.norm(d, axis=1)) / 3.0 / 0.015)
+    assert np.isnan(row["disagreement_spearman"]) and np.isnan(row["turn_violation_median_l"])
+
+
 def test_a_model_of_another_run_is_refused(tmp_path):
     from daqd import h5
 
@@ -98,8 +136,9 @@ def test_the_model_check_figure_reads_the_checks(tmp_path):
     from daqd.cli import main
 
     rows = [{c: 0 for c in COLUMNS} | {"algorithm": a, "seed": s, "n_evals": n, "error_median_l": 5.0 - n / 500,
-                                         "slope": 1.5, "turn_violation_median_l": 2.0}
-            for a in ("daqd", "daqd-inv") for s in (0, 1) for n in (200, 600, 1000)]
+                                         "slope": 1.5, "turn_violation_median_l": 2.0 if a != "mqd" else np.nan,
+                                         "disagreement_spearman": 0.3 if a != "mqd" else np.nan}
+            for a in ("mqd", "daqd", "daqd-inv") for s in (0, 1) for n in (200, 600, 1000)]
     csv = tmp_path / "checks.csv"
     pd.DataFrame(rows).to_csv(csv, index=False)
     assert main(["plot", "model-check", "--csvs", str(csv), "--out", str(tmp_path / "mc.png")]) == 0

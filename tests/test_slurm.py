@@ -36,11 +36,11 @@ CHECK_FIT = REPO / "workflow/profiles/check-fit"
 SMALL = "workflow/profiles/slurm-small"
 PAPER_PROFILE = "workflow/profiles/slurm"
 # the rules that run through Slurm; the rest (tables, figures) are localrules
-COMPUTE_RULES = {"discover", "discover_daqd", "discover_forward", "transfer", "navigate"}
+COMPUTE_RULES = {"discover", "discover_model", "discover_forward", "transfer", "navigate"}
 TARGET = "results/table1.csv"
 # the compute jobs behind Table I: each DA-QD's discovery and transfer, each one's QD
 # (Equivalent) and one QD (Upp. Baseline)
-TABLE1_JOBS = {"discover_daqd": 2, "transfer": 2, "discover_forward": 3}
+TABLE1_JOBS = {"discover_model": 2, "transfer": 2, "discover_forward": 3}
 # the job cancelled mid-run: the forward QD upper baseline (only Table I depends on it, so
 # the rerun is short)
 CANCELLED = ("discover_forward", "results/discovery/forward/qd_upper/seed0/run.h5",
@@ -209,7 +209,7 @@ def test_check_fit_names_what_does_not_fit_a_small_node(cluster, tmp_path):
     paper = check("--workflow-profile", PAPER_PROFILE, "--configfile", PAPER)
     if cores < 32:
         assert paper.returncode == 1, paper.stdout
-        assert re.search(rf"^discover\s+30\s+32\s+16000\s+1440\s+NO: 32 CPUs > {cores} per node", paper.stdout, re.M), paper.stdout
+        assert re.search(rf"^discover\s+20\s+32\s+16000\s+1440\s+NO: 32 CPUs > {cores} per node", paper.stdout, re.M), paper.stdout
         assert f"--max-threads {cores}" in paper.stdout
     capped = check("--workflow-profile", PAPER_PROFILE, "--configfile", PAPER, "--max-threads", str(cores))
     assert "CPUs >" not in capped.stdout, capped.stdout
@@ -316,6 +316,6 @@ def test_paper_profile_threads_cap_and_account_partition_options(tmp_path):
     ).stdout
     assert re.search(r"daqd discover --task omni --algo daqd .* --workers 8 ", out)
     assert "--workers 32" not in out
-    jobs = out.split("rule discover_daqd:")[1].split("\n\n")[0]
+    jobs = out.split("rule discover_model:")[1].split("\n\n")[0]
     assert "slurm_account=acct1" in jobs and "slurm_partition=part1" in jobs
     assert "mem_mb=32000" in jobs and "runtime=1440" in jobs

@@ -77,10 +77,11 @@ def expected_jobs(config: dict) -> dict[str, int]:
 
     from daqd.repertoires import REPERTOIRES
 
-    checked = [a for a in algos if ALGORITHMS[a].writes_model]
-    table1_models = checked or ["daqd"]  # a transfer per dynamics model of Fig. 3
+    checked = [a for a in algos if ALGORITHMS[a].model_based]  # M-QD's model too
+    # a transfer per dynamics model of Fig. 3
+    table1_models = [a for a in algos if ALGORITHMS[a].writes_model] or ["daqd"]
     navigated = {REPERTOIRES[r].algorithm for r in nav["repertoires"]}
-    writers = sorted(set(table1_models) | {a for a in navigated if ALGORITHMS[a].writes_model})
+    writers = sorted(set(checked) | set(table1_models) | {a for a in navigated if ALGORITHMS[a].model_based})
     per_model = config["continual"]["qd_equivalent"] == "imagined"
     baselines = [a for a in algos if a not in writers]
     # the long omni QD run is needed by navigation even if Fig. 3 leaves QD out
@@ -88,7 +89,7 @@ def expected_jobs(config: dict) -> dict[str, int]:
         baselines.append("qd")
     return {
         "discover": len(baselines) * s,
-        "discover_daqd": len(writers) * s,
+        "discover_model": len(writers) * s,
         "model_check": len(checked) * s,
         "plot_model_check": int(bool(checked)),
         # QD (Upp. Baseline), and QD (Equivalent) per model (budget from its transfer) or one fixed set
@@ -161,7 +162,7 @@ def test_table1_target_needs_only_its_stages(wf):
     s = len(merged_config()["seeds"])
     # both DA-QDs' models: a transfer and a QD (Equivalent) each, one QD (Upp. Baseline)
     assert dry_run(wf, "results/table1.csv") == {
-        "discover_daqd": 2 * s, "transfer": 2 * s, "discover_forward": 3 * s, "table1": 1,
+        "discover_model": 2 * s, "transfer": 2 * s, "discover_forward": 3 * s, "table1": 1,
     }
 
 
@@ -235,7 +236,7 @@ def test_slurm_profile_sets_threads_and_resources(wf):
     assert re.search(r"daqd transfer .* --workers 32 ", out)
     # no placeholder account or partition reaches sbatch (they are optional, set by the user)
     assert "<account>" not in out and "<partition>" not in out
-    assert re.search(r"runtime=1440\b", out)  # discover_daqd, "1440 * attempt"
+    assert re.search(r"runtime=1440\b", out)  # discover_model, "1440 * attempt"
 
 
 # --------------------------------------------------------------------------------------
@@ -398,7 +399,8 @@ def test_package_edits_rerun_exactly_the_stages_that_run_them(tmp_path):
     with open(wf / "daqd/models/ensemble.py", "a") as f:
         f.write("\n# edited\n")
     jobs = dry_run(wf, *cf)
-    assert "discover_daqd" in jobs and "transfer" in jobs and jobs.get("discover") == 1  # M-QD only
+    # M-QD, whose surrogate module imports the ensemble's helpers, and both DA-QDs
+    assert jobs.get("discover_model") == 3 and "transfer" in jobs and "discover" not in jobs
     snakemake(wf, "-c1", "--touch", *cf)
 
     with open(wf / "daqd/cli.py", "a") as f:
@@ -430,10 +432,10 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
     assert nav == {k: full[k] for k in TRIAL_DOWNSTREAM}
     # how skills are drawn: the skill sheet only (the replays draw trials, at their own size)
     assert with_override("render.yaml", {"render": {"fps": 5}}) == {"render_skills": 1, "all": 1}
-    # the M-QD surrogate: the M-QD run and Fig. 3 only
+    # the M-QD surrogate: the M-QD run, its model check and Fig. 3 only
     assert with_override("direct.yaml", {"direct": {"hidden": 8}}) == {
-        "discover": 1, "sample_efficiency": 1, "plot_sample_efficiency": 1, "sample_efficiency_ratio": 1,
-        "plot_model_accuracy": 1, "all": 1,
+        "discover_model": 1, "model_check": 1, "plot_model_check": 1, "sample_efficiency": 1,
+        "plot_sample_efficiency": 1, "sample_efficiency_ratio": 1, "plot_model_accuracy": 1, "all": 1,
     }
     # few-shot count: each model's transfer, then Table I (QD (Equivalent) reads the transfer file)
     assert with_override("few.yaml", {"continual": {"few_shot": 3}}) == {
@@ -445,7 +447,7 @@ def test_params_changes_rerun_only_the_stage_they_touch(tmp_path):
     }
     # a new seed: only that seed's jobs plus the aggregates
     seeds = with_override("seeds.yaml", {"seeds": [0, 1]})
-    assert seeds["discover_daqd"] == full["discover_daqd"] and seeds["navigate"] == full["navigate"]
+    assert seeds["discover_model"] == full["discover_model"] and seeds["navigate"] == full["navigate"]
     # threads are not hyperparameters: nothing reruns
     assert dry_run(wf, "--configfile", SMOKE, "--set-threads", "discover=1", "-c1") == {}
 
@@ -513,7 +515,7 @@ def test_smoke_artefacts(smoke):
         if row.reached:
             first = int(qd_curve["n_evals"][np.flatnonzero(qd_curve[row.metric] >= row.target)[0]])
             assert row.reference_evals == first
-    checks = [pd.read_csv(smoke / f"results/model_check/{a}/seed0.csv") for a in ("daqd", "daqd-inv")]
+    checks = [pd.read_csv(smoke / f"results/model_check/{a}/seed0.csv") for a in ("mqd", "daqd", "daqd-inv")]
     assert all(len(c) == 2 for c in checks)  # the snapshot at 150 and the final model
     assert len(pd.read_csv(smoke / "results/navigation.csv")) == expected_jobs(merged_config(SMOKE))["navigate"]
     for png in ("sample_efficiency", "repertoire_omni", "navigation", "navigation_paths", "model_accuracy"):

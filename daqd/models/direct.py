@@ -104,6 +104,13 @@ class DirectModel:
             "optimizer": optimizer_state(self.optimizer),
         }
 
+    @classmethod
+    def from_state(cls, state: dict) -> "DirectModel":
+        """The model a :meth:`state` holds (a model file's, for the model check)."""
+        model = cls(int(state["descriptor_dim"]), config_from_state(DirectConfig, state["config"]))
+        model.load_state(state)
+        return model
+
     def load_state(self, state: dict) -> None:
         config = config_from_state(DirectConfig, state["config"])
         if config != self.config or int(state["descriptor_dim"]) != self.descriptor_dim:

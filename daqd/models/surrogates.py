@@ -154,6 +154,9 @@ class DynamicsSurrogate(_Scheduled):
         ValueError: ``task`` names no task.
     """
 
+    #: the format of the model file a run writes with --model-out (Table I's transfer and the model check read it)
+    MODEL_FORMAT = "daqd.dynamics_model"
+
     def __init__(
         self,
         task,
@@ -280,6 +283,9 @@ class DirectSurrogate(_Scheduled):
     Raises:
         ValueError: ``task`` names no task.
     """
+
+    #: the format of the model file a run writes with --model-out (the model check reads it)
+    MODEL_FORMAT = "daqd.direct_model"
 
     def __init__(self, task, direct_cfg: DirectConfig = DirectConfig(), seed: int = 0, rng: np.random.Generator | None = None):
         self.task = get_task(task) if isinstance(task, str) else task

@@ -57,6 +57,8 @@ OMNI_ALGOS = list(config["sample_efficiency"]["algorithms"])
 BUDGET = config["sample_efficiency"]["budget"]
 # the algorithms whose job also writes a dynamics model (DA-QD: Table I reuses it)
 MODEL_WRITERS = [name for name, a in ALGORITHMS.items() if a.writes_model]
+# the algorithms whose job writes a model file (the dynamics models, M-QD's direct model)
+MODEL_FILES = [name for name, a in ALGORITHMS.items() if a.model_based]
 CONTINUAL = config["continual"]
 # Table I: a transfer (and its QD (Equivalent)) per dynamics model of Fig. 3, the
 # authors' DA-QD when Fig. 3 lists none
@@ -71,9 +73,9 @@ NAV_ALGOS = sorted({REPERTOIRES[r].algorithm for r in NAV_REPERTOIRES})
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 # the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
 FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
-# daqd model-check: every dynamics model of Fig. 3 checked at these counts (and at its end)
+# daqd model-check: every model of Fig. 3 (M-QD's and the DA-QDs') checked at these counts (and at its end)
 MODEL_CHECK = config["model_check"]
-CHECKED = [a for a in OMNI_ALGOS if ALGORITHMS[a].writes_model]
+CHECKED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
 
 
 def _check_config():
@@ -212,10 +214,10 @@ def navigation_config():
 
 def omni_snapshot_args(algo):
     """A run that a listed repertoire kind reads at B (QD@B: the long omni QD run)
-    stores that snapshot; a model writer keeps its model at the model-check counts
+    stores that snapshot; a model-based run keeps its model at the model-check counts
     below its budget (a snapshot only observes: the run is the same without it)."""
     counts = []
-    if ALGORITHMS[algo].writes_model:
+    if ALGORITHMS[algo].model_based:
         counts = [int(n) for n in MODEL_CHECK["snapshots"] if int(n) < int(BUDGET[algo])]
     if any(REPERTOIRES[r].algorithm == algo and REPERTOIRES[r].snapshot == "at_b" for r in NAV_REPERTOIRES):
         counts += [QD_SNAPSHOT] if QD_SNAPSHOT not in counts else []

@@ -4,7 +4,7 @@
 
 
 rule discover:
-    """Every omni algorithm that writes no model file (random, QD, M-QD, MAP-Elites, ...).
+    """Every omni algorithm that trains no model (random, QD, MAP-Elites, ...).
     The QD run also stores the QD@B snapshot that navigation uses (and its final archive
     is QD@upper)."""
     input:
@@ -16,7 +16,7 @@ rule discover:
     benchmark:
         "benchmarks/discover/omni_{algo}_seed{seed}.tsv"
     wildcard_constraints:
-        algo=_one_of(set(ALGORITHMS) - set(MODEL_WRITERS)),
+        algo=_one_of(set(ALGORITHMS) - set(MODEL_FILES)),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS
@@ -33,9 +33,10 @@ rule discover:
         " > {log} 2>&1"
 
 
-rule discover_daqd:
-    """DA-QD (and the invariant DA-QD) on the omni task: the repertoire of Fig. 3 and the
-    dynamics model reused by Table I (transfer), kept at the model-check counts too."""
+rule discover_model:
+    """A model-based algorithm on the omni task (M-QD, DA-QD, the invariant DA-QD): the
+    repertoire of Fig. 3 and the model, kept at the model-check counts too (a DA-QD's
+    dynamics model is reused by Table I's transfer)."""
     input:
         code=lambda wc: stage_sources("discover", wc.algo),
     output:
@@ -46,7 +47,7 @@ rule discover_daqd:
     benchmark:
         "benchmarks/discover/omni_{algo}_seed{seed}.tsv"
     wildcard_constraints:
-        algo=_one_of(MODEL_WRITERS),
+        algo=_one_of(MODEL_FILES),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS
@@ -93,8 +94,8 @@ rule discover_forward:
 
 
 rule model_check:
-    """A dynamics model on offspring it did not choose (daqd model-check): error,
-    amplification, equivariance, at every model snapshot of the run."""
+    """A run's model on offspring it did not choose (daqd model-check): error,
+    amplification, equivariance (a dynamics model's), at every model snapshot of the run."""
     input:
         run=PATH.omni_run,
         model=PATH.model,
@@ -106,7 +107,7 @@ rule model_check:
     benchmark:
         "benchmarks/model_check/{algo}_seed{seed}.tsv"
     wildcard_constraints:
-        algo=_one_of(MODEL_WRITERS),
+        algo=_one_of(MODEL_FILES),
     conda:
         "../envs/daqd.yaml"
     threads: WORKERS

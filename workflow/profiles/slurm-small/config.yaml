@@ -31,7 +31,7 @@ slurm-init-seconds-before-status-checks: 10
 set-resources:
   discover:
     runtime: "60 * attempt"
-  discover_daqd:
+  discover_model:
     runtime: "60 * attempt"
   discover_forward:
     runtime: "60 * attempt"

@@ -36,7 +36,7 @@ slurm-status-command: squeue
 
 set-threads:
   discover: 32
-  discover_daqd: 32
+  discover_model: 32
   discover_forward: 32
   transfer: 32
   navigate: 1
@@ -44,10 +44,10 @@ set-threads:
 # runtime in minutes, doubled for the retry ("... * attempt"); mem_mb in MB, the same for
 # every attempt (a retry is for a timeout or a lost node, not for memory).
 set-resources:
-  discover:                # 10^6 real evaluations (random / QD / M-QD)
+  discover:                # 10^6 real evaluations (random / QD)
     mem_mb: 16000
     runtime: "1440 * attempt"
-  discover_daqd:           # 5e4 real evaluations + ensemble training on 10^6 transitions
+  discover_model:          # DA-QD: 5e4 real evaluations + ensemble training on 10^6 transitions; M-QD: 10^6 evaluations
     mem_mb: 32000
     runtime: "1440 * attempt"
   discover_forward:        # 10^5 (upper) or 3,000 (equivalent) evaluations

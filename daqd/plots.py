@@ -308,7 +308,7 @@ def model_check(csvs, out):
     axes[1].set_ylabel("slope, predicted vs real displacement")
     axes[1].set_title("> 1: the model amplifies motion", fontsize=9)
     axes[2].set_ylabel("median violation (l)")
-    axes[2].set_title("start turned by 90 degrees: prediction not turned with it", fontsize=9)
+    axes[2].set_title("start turned by 90 degrees: prediction not turned with it\n(dynamics models; M-QD's has no start)", fontsize=9)
     for ax in axes:
         ax.set_xlabel("real evaluations seen by the model")
     axes[0].legend(fontsize=7)

@@ -1,0 +1,77 @@
+"""Does a DA-QD model know which skills are novel? (notes/learner.md, session 12)
+
+    python notes/novelty_precision.py RUN.h5 MODEL.h5 [OFFSPRING]
+
+Breeds OFFSPRING (default 300) unfiltered offspring of the run's final archive as
+``daqd model-check`` does (the same genotypes: its breed() and seed), simulates each once,
+and predicts each with every model of the model file (its snapshots and the final one),
+scored as the run scores imagined skills. Each offspring is then offered alone to a copy
+of the run's final archive, once with its real and once with its imagined descriptor and
+fitness. Per model, one row:
+
+- ``real_added``: the share the archive takes for real (novel, or better than its
+  neighbour): the base rate, what an unfiltered QD offspring achieves;
+- ``imagined_added``: the share the model says the archive takes;
+- ``precision``: the share of those the archive takes for real. This is what DA-QD pays
+  its real evaluations for: above the base rate, the model's filter is worth something;
+- ``recall``: the share of the really added ones the model also says are added.
+"""
+import sys
+
+import numpy as np
+import pandas as pd
+
+from daqd import h5
+from daqd.hexapod.evaluator import Evaluator
+from daqd.hexapod.sim import SimConfig
+from daqd.model_check import breed
+from daqd.models.ensemble import ProbabilisticEnsemble
+from daqd.models.imagination import aggregate_states, imagine
+from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
+from daqd.tasks import get_task
+
+def main():
+    # (in a function: the simulator workers re-import this file)
+    run_path, model_path = sys.argv[1], sys.argv[2]
+    n = int(sys.argv[3]) if len(sys.argv) > 3 else 300
+    run = h5.read_run(run_path)
+    content = h5.read_file(model_path, "daqd.dynamics_model")
+    task = get_task(run.task)
+    cfg = ArchiveConfig(**run.config["archive"])
+    aggregate = (run.config.get("discovery") or {}).get("aggregate", "member0")
+
+
+    def archive() -> UnstructuredArchive:
+        # the run's own rows in its order (re-adding them would let the eps and k rules drop some)
+        state = {"genotypes": run.genotypes, "descriptors": run.descriptors, "fitness": run.fitness}
+        return UnstructuredArchive.from_state(state, cfg.l, cfg.eps, cfg.k)
+
+
+    def added(base: UnstructuredArchive, descriptors, fitness) -> np.ndarray:
+        """Whether the archive takes each candidate offered alone."""
+        return np.array([base.copy().add(g[None], d[None], f[None])[0] > 0
+                         for g, d, f in zip(genotypes, descriptors, fitness)])
+
+
+    base = archive()
+    genotypes = breed(run, n, run.seed)
+    with Evaluator(workers=1, config=SimConfig(**(run.config.get("sim") or {}))) as evaluator:
+        real_desc, real_fit = task.evaluate(evaluator.evaluate(genotypes).states)
+    real = added(base, real_desc, real_fit)
+    models = {int(k.split("_")[1]): v for k, v in content.data.get("snapshots", {}).items()}
+    models[run.n_evals] = content.data["model"]
+    start = np.asarray(content.data["start_state"], np.float64)
+    rows = []
+    for n_evals in sorted(models):
+        model = ProbabilisticEnsemble.from_state(models[n_evals])
+        desc, fit = task.evaluate(aggregate_states(imagine(model, genotypes, start), aggregate))
+        imagined = added(base, desc, fit)
+        rows.append({"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, "offspring": n,
+                     "real_added": round(real.mean(), 3), "imagined_added": round(imagined.mean(), 3),
+                     "precision": round(real[imagined].mean(), 3) if imagined.any() else None,
+                     "recall": round(imagined[real].mean(), 3) if real.any() else None})
+    print(pd.DataFrame(rows).to_csv(index=False), end="")
+
+
+if __name__ == "__main__":
+    main()

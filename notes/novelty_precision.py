@@ -1,6 +1,7 @@
 """Does a DA-QD model know which skills are novel? (notes/learner.md, session 12)
 
-    python notes/novelty_precision.py RUN.h5 MODEL.h5 [OFFSPRING]
+    python notes/novelty_precision.py RUN.h5 MODEL.h5 [OFFSPRING] > SETTING_seedS.csv
+    python notes/novelty_precision.py --table SETTING_seedS.csv ...   # first and final model per run
 
 Breeds OFFSPRING (default 300) unfiltered offspring of the run's final archive as
 ``daqd model-check`` does (the same genotypes: its breed() and seed), simulates each once,
@@ -17,6 +18,7 @@ fitness. Per model, one row:
 - ``recall``: the share of the really added ones the model also says are added.
 """
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -29,6 +31,25 @@ from daqd.models.ensemble import ProbabilisticEnsemble
 from daqd.models.imagination import aggregate_states, imagine
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
 from daqd.tasks import get_task
+
+def table(paths) -> None:
+    """One Markdown row per CSV (named SETTING_seedS.csv): the first and the final model,
+    each with its precision over the base rate (its lift)."""
+    rows = []
+    for path in paths:
+        df = pd.read_csv(path)
+        first, last = df.iloc[0], df.iloc[-1]
+        base = last.real_added
+        rows.append({"setting": Path(path).stem.rsplit("_seed", 1)[0], "seed": int(last.seed), "base_rate": base,
+                     "first_model": int(first.n_evals), "first_imagined": first.imagined_added,
+                     "first_precision": first.precision, "first_lift": round(first.precision / base, 2),
+                     "final_imagined": last.imagined_added, "final_precision": last.precision,
+                     "final_lift": round(last.precision / base, 2)})
+    df = pd.DataFrame(rows).sort_values(["setting", "seed"])
+    print("| " + " | ".join(df.columns) + " |\n" + "|---" * len(df.columns) + "|")
+    for r in df.itertuples(index=False):
+        print("| " + " | ".join(str(v) for v in r) + " |")
+
 
 def main():
     # (in a function: the simulator workers re-import this file)
@@ -74,4 +95,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    table(sys.argv[2:]) if sys.argv[1] == "--table" else main()

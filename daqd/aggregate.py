@@ -153,9 +153,15 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> dict:
     for flag, path in roles:
         headers[flag, path] = h5.read_file(path, "daqd.transfer" if flag == "--transfer" else "daqd.run", datasets=False)
     model = {path: transfer_model(headers["--transfer", path].config) for path in transfers}
-    by_seed = {}
+    by_seed, digests = {}, {}
     for path in transfers:
         by_seed.setdefault(headers["--transfer", path].seed, []).append(path)
+
+    def digest(path):  # each transfer hashed once, however many runs it is checked against
+        if path not in digests:
+            digests[path] = file_sha256(path)
+        return digests[path]
+
     for flag, row in (("--qd-equivalent", "QD (Equivalent)"), ("--qd-upper", "QD (Upp. Baseline)")):
         for path in qd_equivalent if flag == "--qd-equivalent" else qd_upper:
             model[path] = ""
@@ -173,7 +179,7 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> dict:
                 if not candidates:
                     raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from the transfer "
                                      f"{source.get('file')}, and no --transfer file is of seed {seed}")
-                paired = next((t for t in candidates if file_sha256(t) == source.get("sha256")), None)
+                paired = next((t for t in candidates if digest(t) == source.get("sha256")), None)
                 if paired is None:
                     raise InputError(f"table1 --qd-equivalent {path} (seed {seed}) took its budget from "
                                      f"{source.get('file')} (seed {source.get('seed')}), not from --transfer "

@@ -16,6 +16,9 @@ fitness. Per model, one row:
 - ``precision``: the share of those the archive takes for real. This is what DA-QD pays
   its real evaluations for: above the base rate, the model's filter is worth something;
 - ``recall``: the share of the really added ones the model also says are added.
+
+The novelty decision only: a run's spread limit (``max_spread``), which also keeps
+uncertain skills out of imagination, is not applied here.
 """
 import sys
 from pathlib import Path

@@ -41,6 +41,6 @@ rule all:
         rules.plot_navigation.output.png,
         rules.plot_navigation_paths.output.png,
         rules.plot_model_accuracy.output.png if MODEL_BASED else [],
-        rules.plot_model_check.output.png if CHECKED else [],
+        rules.plot_model_check.output.png if MODEL_BASED else [],
         rules.render_skills.output.gif,
         expand(rules.render_navigation.output.gif, repertoire=NAV_REPERTOIRES),

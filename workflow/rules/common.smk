@@ -73,9 +73,10 @@ NAV_ALGOS = sorted({REPERTOIRES[r].algorithm for r in NAV_REPERTOIRES})
 QD_SNAPSHOT = int(NAV["qd_snapshot"] or BUDGET.get("daqd", 0))
 # the seed whose runs the single-seed figures draw (repertoire map, skill sheet, replays)
 FIGURE_SEED = int(config["sample_efficiency"]["repertoire_figure"]["seed"])
-# daqd model-check: every model of Fig. 3 (M-QD's and the DA-QDs') checked at these counts (and at its end)
+# the model-based algorithms of Fig. 3 (M-QD, the DA-QDs): the ratio, the model-accuracy
+# figure, and daqd model-check of each model at these counts (and at its end)
 MODEL_CHECK = config["model_check"]
-CHECKED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
+MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
 
 
 def _check_config():
@@ -225,7 +226,7 @@ def omni_snapshot_args(algo):
 
 
 def model_checks():
-    return [PATH.model_check.format(algo=a, seed=s) for a in CHECKED for s in SEEDS]
+    return [PATH.model_check.format(algo=a, seed=s) for a in MODEL_BASED for s in SEEDS]
 
 
 # --------------------------------------------------------------------------------------
@@ -297,9 +298,6 @@ def repertoire_run(wildcards):
 
 def repertoire_snapshot(wildcards):
     return f":{QD_SNAPSHOT}" if REPERTOIRES[wildcards.repertoire].snapshot == "at_b" else ""
-
-
-MODEL_BASED = [a for a in OMNI_ALGOS if ALGORITHMS[a].model_based]
 
 
 def model_based_runs():

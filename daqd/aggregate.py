@@ -8,6 +8,7 @@ needs them (see each reader's docstring for what it checks)."""
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 from pathlib import Path
@@ -153,14 +154,10 @@ def check_table1_inputs(transfers, qd_equivalent, qd_upper) -> dict:
     for flag, path in roles:
         headers[flag, path] = h5.read_file(path, "daqd.transfer" if flag == "--transfer" else "daqd.run", datasets=False)
     model = {path: transfer_model(headers["--transfer", path].config) for path in transfers}
-    by_seed, digests = {}, {}
+    by_seed = {}
     for path in transfers:
         by_seed.setdefault(headers["--transfer", path].seed, []).append(path)
-
-    def digest(path):  # each transfer hashed once, however many runs it is checked against
-        if path not in digests:
-            digests[path] = file_sha256(path)
-        return digests[path]
+    digest = functools.cache(file_sha256)  # each transfer hashed once, however many runs it is checked against
 
     for flag, row in (("--qd-equivalent", "QD (Equivalent)"), ("--qd-upper", "QD (Upp. Baseline)")):
         for path in qd_equivalent if flag == "--qd-equivalent" else qd_upper:
@@ -308,7 +305,7 @@ def table1_markdown(table: pd.DataFrame) -> str:
         head += [TABLE1_HEADERS[c], "paper"]
     lines = ["| " + " | ".join(head) + " | seeds |", "|" + "---|" * (len(head) + 1)]
     for _, r in table.iterrows():
-        cells = [r.algorithm, _label(r.model) if isinstance(r.model, str) and r.model else "-"]
+        cells = [r.algorithm, _label(r.model) if r.model else "-"]
         for i, c in enumerate(TABLE1_VALUES):
             cells += [_cell(r[c], c), _cell(_paper_row(r.algorithm)[i], c)]
         lines.append("| " + " | ".join(cells) + f" | {r.n_seeds} |")

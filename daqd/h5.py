@@ -55,6 +55,10 @@ FORMAT_VERSIONS = {
     "daqd.checkpoint": 4,
 }
 
+#: the formats of a run's model file (``discover --model-out``: a DA-QD's dynamics model,
+#: M-QD's direct model)
+MODEL_FORMATS = ("daqd.dynamics_model", "daqd.direct_model")
+
 
 #: what an older version lacks, for the refusal (the file is rerun, not converted: a
 #: version-2 run with snapshots cut its batches there, so it is another run)

@@ -93,7 +93,7 @@ def describe(path) -> dict:
     }
     if c.format == "daqd.run":
         info.update(_run(c))
-    elif c.format in ("daqd.dynamics_model", "daqd.direct_model"):
+    elif c.format in h5.MODEL_FORMATS:
         info.update(_model(c))
     else:
         summary = h5.attr_json(c.attrs, "summary")

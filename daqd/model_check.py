@@ -72,6 +72,24 @@ def rotvec_wraps(states: np.ndarray) -> np.ndarray:
     return (np.linalg.norm(np.diff(r, axis=-2), axis=-1) > np.pi).sum(axis=-1)
 
 
+def _real_displacement(real_states) -> np.ndarray:
+    """Final minus start (x, y) of each simulated episode, (B, 2)."""
+    return real_states[:, -1, POS][:, :2] - real_states[:, 0, POS][:, :2]
+
+
+def _slope(pred_d: np.ndarray, real_d: np.ndarray) -> float:
+    """Least squares k in pred_d = k real_d (x and y pooled, through the origin)."""
+    return float(np.sum(pred_d * real_d) / np.sum(real_d * real_d))
+
+
+def models_by_count(content, run) -> dict:
+    """A model file's model states by the real evaluations each had seen: its snapshots,
+    and the final model at the run's count."""
+    models = {int(k.split("_")[1]): v for k, v in content.data.get("snapshots", {}).items()}
+    models[run.n_evals] = content.data["model"]
+    return models
+
+
 def _displacement(trajectory) -> np.ndarray:
     """Final minus start (x, y) of each member's rollout, (E, B, 2)."""
     pos = trajectory.states[..., POS][..., :2]
@@ -92,10 +110,10 @@ def check_model(model, start_state, genotypes, real_states, task, l: float, aggr
         errors[mode] = np.linalg.norm(desc - real_desc, axis=-1) / l
     err = errors[aggregate]
     dis = disagreement(traj, model.config.disagreement)
-    real_d = real_states[:, -1, POS][:, :2] - real_states[:, 0, POS][:, :2]
+    real_d = _real_displacement(real_states)
     base = _displacement(traj)
     pred_d = base[0] if aggregate == "member0" else base.mean(axis=0)
-    slope = float(np.sum(pred_d * real_d) / np.sum(real_d * real_d))
+    slope = _slope(pred_d, real_d)
     # equivariance: in descriptor units (the omni descriptor is position / 3 m)
     scale = task.position_scale or 1.0
     shifted = _displacement(imagine(model, genotypes, _moved_start(start_state, shift=SHIFT)))
@@ -125,12 +143,12 @@ def check_direct(model, genotypes, real_states, task, l: float) -> dict:
     real_desc = task.descriptor(real_states)
     pred_desc, _ = model.predict(genotypes)
     err = np.linalg.norm(pred_desc - real_desc, axis=-1) / l
-    real_d = real_states[:, -1, POS][:, :2] - real_states[:, 0, POS][:, :2]
+    real_d = _real_displacement(real_states)
     nan = float("nan")
     slope = pred_norm = nan
     if task.position_scale and real_desc.shape[-1] == 2:
         pred_d = (pred_desc - task.descriptor(real_states[:, :1])) * task.position_scale
-        slope = float(np.sum(pred_d * real_d) / np.sum(real_d * real_d))
+        slope = _slope(pred_d, real_d)
         pred_norm = float(np.median(np.linalg.norm(pred_d, axis=-1)))
     return {
         "offspring": len(genotypes),
@@ -146,10 +164,6 @@ def check_direct(model, genotypes, real_states, task, l: float) -> dict:
         "real_wrap_fraction": float(np.mean(rotvec_wraps(real_states) > 0)),
         "imagined_wrap_fraction": nan,
     }
-
-
-#: the model files the check reads
-MODEL_FORMATS = ("daqd.dynamics_model", "daqd.direct_model")
 
 
 def breed(run, n: int, seed: int) -> np.ndarray:
@@ -171,7 +185,7 @@ def model_check(model_path, run_path, out, *, cfg: ModelCheckConfig = ModelCheck
     from daqd.models.ensemble import ProbabilisticEnsemble
 
     run = h5.read_run(run_path)
-    content = h5.read_file(model_path, MODEL_FORMATS)
+    content = h5.read_file(model_path, h5.MODEL_FORMATS)
     if content.seed != run.seed or content.config.get("algo") != run.algo:
         raise h5.FormatError(f"{model_path} (algo {content.config.get('algo')!r}, seed {content.seed}) is not the "
                              f"model of {run_path} (algo {run.algo!r}, seed {run.seed})")
@@ -180,8 +194,7 @@ def model_check(model_path, run_path, out, *, cfg: ModelCheckConfig = ModelCheck
     aggregate = (run.config.get("discovery") or {}).get("aggregate", "member0")
     direct = content.format == "daqd.direct_model"
     start = None if direct else np.asarray(content.data["start_state"], np.float64)
-    models = {int(k.split("_")[1]): v for k, v in content.data.get("snapshots", {}).items()}
-    models[run.n_evals] = content.data["model"]
+    models = models_by_count(content, run)
 
     genotypes = breed(run, cfg.offspring, run.seed)
     sim = SimConfig(**(run.config.get("sim") or {}))

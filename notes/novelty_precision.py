@@ -29,7 +29,7 @@ import pandas as pd
 from daqd import h5
 from daqd.hexapod.evaluator import Evaluator
 from daqd.hexapod.sim import SimConfig
-from daqd.model_check import breed
+from daqd.model_check import breed, models_by_count
 from daqd.models.ensemble import ProbabilisticEnsemble
 from daqd.models.imagination import aggregate_states, imagine
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
@@ -82,8 +82,7 @@ def main():
     with Evaluator(workers=1, config=SimConfig(**(run.config.get("sim") or {}))) as evaluator:
         real_desc, real_fit = task.evaluate(evaluator.evaluate(genotypes).states)
     real = added(base, real_desc, real_fit)
-    models = {int(k.split("_")[1]): v for k, v in content.data.get("snapshots", {}).items()}
-    models[run.n_evals] = content.data["model"]
+    models = models_by_count(content, run)
     start = np.asarray(content.data["start_state"], np.float64)
     rows = []
     for n_evals in sorted(models):

@@ -15,7 +15,10 @@ fitness. Per model, one row:
 - ``imagined_added``: the share the model says the archive takes;
 - ``precision``: the share of those the archive takes for real. This is what DA-QD pays
   its real evaluations for: above the base rate, the model's filter is worth something;
-- ``recall``: the share of the really added ones the model also says are added.
+- ``recall``: the share of the really added ones the model also says are added;
+- ``mean_*``: the same decision on the members' mean trajectory;
+- ``all_*``: a filter that knows its error: a skill counts as added only if the archive
+  takes it under every member's prediction (each member's own trajectory).
 
 The novelty decision only: a run's spread limit (``max_spread``), which also keeps
 uncertain skills out of imagination, is not applied here.
@@ -37,17 +40,22 @@ from daqd.tasks import get_task
 
 def table(paths) -> None:
     """One Markdown row per CSV (named SETTING_seedS.csv): the first and the final model,
-    each with its precision over the base rate (its lift)."""
+    each filter's share of offspring imagined added and its precision over the base rate
+    (its lift)."""
     rows = []
     for path in paths:
         df = pd.read_csv(path)
         first, last = df.iloc[0], df.iloc[-1]
         base = last.real_added
-        rows.append({"setting": Path(path).stem.rsplit("_seed", 1)[0], "seed": int(last.seed), "base_rate": base,
-                     "first_model": int(first.n_evals), "first_imagined": first.imagined_added,
-                     "first_precision": first.precision, "first_lift": round(first.precision / base, 2),
-                     "final_imagined": last.imagined_added, "final_precision": last.precision,
-                     "final_lift": round(last.precision / base, 2)})
+        row = {"setting": Path(path).stem.rsplit("_seed", 1)[0], "seed": int(last.seed), "base_rate": base,
+               "first_model": int(first.n_evals)}
+        for when, r in (("first", first), ("final", last)):
+            for prefix in ("", "mean_", "all_"):
+                if f"{prefix}precision" not in df:  # a CSV of session 12: the run's own filter only
+                    continue
+                row[f"{when}_{prefix}imagined"] = r[f"{prefix}imagined_added"]
+                row[f"{when}_{prefix}lift"] = round(r[f"{prefix}precision"] / base, 2)
+        rows.append(row)
     df = pd.DataFrame(rows).sort_values(["setting", "seed"])
     print("| " + " | ".join(df.columns) + " |\n" + "|---" * len(df.columns) + "|")
     for r in df.itertuples(index=False):
@@ -87,12 +95,18 @@ def main():
     rows = []
     for n_evals in sorted(models):
         model = ProbabilisticEnsemble.from_state(models[n_evals])
-        desc, fit = task.evaluate(aggregate_states(imagine(model, genotypes, start), aggregate))
-        imagined = added(base, desc, fit)
-        rows.append({"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, "offspring": n,
-                     "real_added": round(real.mean(), 3), "imagined_added": round(imagined.mean(), 3),
-                     "precision": round(real[imagined].mean(), 3) if imagined.any() else None,
-                     "recall": round(imagined[real].mean(), 3) if real.any() else None})
+        trajectory = imagine(model, genotypes, start)
+        row = {"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, "offspring": n,
+               "real_added": round(real.mean(), 3)}
+        per_member = [added(base, *task.evaluate(states)) for states in trajectory.states]
+        filters = {"": added(base, *task.evaluate(aggregate_states(trajectory, aggregate))),
+                   "mean_": added(base, *task.evaluate(aggregate_states(trajectory, "mean"))),
+                   "all_": np.logical_and.reduce(per_member)}
+        for prefix, imagined in filters.items():
+            row |= {f"{prefix}imagined_added": round(imagined.mean(), 3),
+                    f"{prefix}precision": round(real[imagined].mean(), 3) if imagined.any() else None,
+                    f"{prefix}recall": round(imagined[real].mean(), 3) if real.any() else None}
+        rows.append(row)
     print(pd.DataFrame(rows).to_csv(index=False), end="")
 
 

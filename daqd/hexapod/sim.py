@@ -23,11 +23,18 @@ from pathlib import Path
 from typing import Callable, Literal, NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from daqd.config import check_bounds, param, require
 from daqd.hexapod import controller, robot
 from daqd.trajectory import ANG_VEL, LIN_VEL, POS, QDOT, ROTVEC, STATE_DIM, T, Q
+
+
+def _rotation():
+    """scipy's Rotation, imported when first used: scipy.spatial is half a second of
+    every ``daqd`` command (the CLI reads the algorithm registry, which reads SimConfig)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def _import_pybullet():
@@ -60,7 +67,7 @@ def to_body_frame(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """World-frame vectors ``v`` (N, 3) in the frames of orientations ``quat`` (N, 4,
     x y z w): ``R^T v``, written out per row so that a row's result does not depend on how
     many rows are converted together (the start state is one row, an episode 301)."""
-    r = Rotation.from_quat(quat).as_matrix()  # (N, 3, 3), body to world
+    r = _rotation().from_quat(quat).as_matrix()  # (N, 3, 3), body to world
     return r[:, 0, :] * v[:, 0:1] + r[:, 1, :] * v[:, 1:2] + r[:, 2, :] * v[:, 2:3]
 
 
@@ -304,7 +311,7 @@ class HexapodSim:
                 self._step(on_substep)
         states = np.zeros((n_states, STATE_DIM))
         # one vectorised conversion per episode, not one per step
-        states[:, ROTVEC] = Rotation.from_quat(quat).as_rotvec()
+        states[:, ROTVEC] = _rotation().from_quat(quat).as_rotvec()
         states[:, POS] = pos - origin
         if self.config.base_velocity_frame == "body":
             # DART's FreeJoint velocities, which the authors' state holds, are the base's
@@ -361,8 +368,8 @@ class HexapodSim:
     def place(self, x: float, y: float, yaw: float):
         """Put the settled robot at world pose (x, y, yaw), joints as settled."""
         self.restore()
-        turn = Rotation.from_euler("z", yaw - heading(self._settled_quat))
-        quat = (turn * Rotation.from_quat(self._settled_quat)).as_quat()
+        turn = _rotation().from_euler("z", yaw - heading(self._settled_quat))
+        quat = (turn * _rotation().from_quat(self._settled_quat)).as_quat()
         self._call(p.resetBasePositionAndOrientation, self._robot, [x, y, self._settled_pos[2]], quat)
         lin, ang = self._call(p.getBaseVelocity, self._robot)
         self._call(p.resetBaseVelocity, self._robot, turn.apply(lin), turn.apply(ang))
@@ -457,5 +464,5 @@ def _final_poses(config: SimConfig, params) -> tuple[np.ndarray, float]:
         t0 = time.perf_counter()
         finals = np.array([sim.episode(x)[0][-1] for x in params])
         seconds = (time.perf_counter() - t0) / len(params)
-    yaw = [heading(q) for q in Rotation.from_rotvec(finals[:, 0:3]).as_quat()]
+    yaw = [heading(q) for q in _rotation().from_rotvec(finals[:, 0:3]).as_quat()]
     return np.stack([finals[:, 3], finals[:, 4], yaw], -1), seconds

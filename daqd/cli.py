@@ -23,7 +23,7 @@ import os
 import sys
 from pathlib import Path
 
-from daqd.errors import DaqdError
+from daqd.errors import DaqdError, WorkerDied
 from daqd.stage_config import stage_config
 from daqd.repertoires import NOMINAL_WORLD, WORLDS
 
@@ -739,7 +739,8 @@ def main(argv=None) -> int:
 
     Returns:
         0 when the command succeeded; 2 when it was refused: a :class:`DaqdError`
-        (bad input) or an ``OSError`` naming a file, reported in one line on stderr.
+        (bad input) or an ``OSError`` naming a file, reported in one line on stderr;
+        1 when a simulator worker died under it (:class:`WorkerDied`, one line too).
         Argument errors exit 2 through argparse's ``SystemExit``. Any other exception
         propagates with its traceback (Python exits 1): it is a bug in daqd, not the
         input's fault. ``--debug`` or ``DAQD_DEBUG=1`` shows the traceback of a
@@ -759,6 +760,14 @@ def main(argv=None) -> int:
             raise
         print(f"daqd {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
+    except WorkerDied as e:
+        if debug:
+            raise
+        resumes = getattr(args, "extra_files", None) is _checkpoint_outputs
+        print(f"daqd {args.command}: failed: {e}; "
+              + ("rerunning the same command resumes from its last checkpoint" if resumes
+                 else "no output was written; rerun the command"), file=sys.stderr)
+        return 1
     return 0
 
 

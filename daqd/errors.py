@@ -8,6 +8,10 @@ cannot pass for bad input. The subclasses live beside the code that raises them
 in ``daqd.checkpoint``, ``MazeError`` in ``daqd.navigation.maze``); each is also a
 ``ValueError``, as it was before this base existed, so that callers catching that keep
 working.
+
+One failure is neither: :class:`WorkerDied`, a simulator process killed or crashed
+under the command (out of memory, a scheduler's limit). ``daqd`` reports it in one
+line too, with exit status 1, and says whether rerunning resumes.
 """
 
 from __future__ import annotations
@@ -22,3 +26,10 @@ class InputError(DaqdError, ValueError):
     """An input file or argument is not what the command needs (an empty repertoire,
     a CSV without the columns a figure reads, inputs of one table that do not belong
     together); the message names the files."""
+
+
+class WorkerDied(RuntimeError):
+    """A simulator process ended or went silent without answering: killed (out of
+    memory, a scheduler's time limit) or crashed inside pybullet. Not the input's fault,
+    and not a daqd exception (a worker that raises reports that as a RuntimeError with its
+    traceback)."""

@@ -341,6 +341,29 @@ def test_an_error_that_is_no_refusal_is_a_bug_and_keeps_its_traceback(tmp_path, 
     assert capsys.readouterr().err == ""
 
 
+def test_a_dead_simulator_worker_is_one_line_exit_1_and_says_whether_a_rerun_resumes(tmp_path, capsys, monkeypatch):
+    import daqd.experiment
+    from daqd.errors import WorkerDied
+
+    died = WorkerDied("simulator worker 1 (w1, pid 7) was killed by SIGKILL")
+    _failing(monkeypatch, died)
+    assert main(["inspect", str(tmp_path / "any.h5")]) == 1
+    err = capsys.readouterr().err
+    assert err == f"daqd inspect: failed: {died}; no output was written; rerun the command\n"
+
+    def discover(*args, **kwargs):
+        raise died
+
+    monkeypatch.setattr(daqd.experiment, "discover", discover)
+    run = ["discover", "--algo", "qd", "--budget", "10", "--out", str(tmp_path / "run.h5"), "--no-progress"]
+    assert main(run) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("daqd discover: failed: simulator worker 1") and len(err.splitlines()) == 1
+    assert err.endswith("rerunning the same command resumes from its last checkpoint\n")
+    with pytest.raises(WorkerDied):
+        main(["--debug", *run])
+
+
 @pytest.mark.parametrize("error, named", [
     ("config", "archive.l must be"), ("format", "not a daqd file"), ("input", "lacks columns"),
     ("os", "/data/run.h5: Permission denied"),

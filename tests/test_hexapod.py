@@ -12,6 +12,7 @@ import pybullet as p
 import pytest
 
 from daqd.config import ConfigError, from_dict
+from daqd.errors import WorkerDied
 from daqd.hexapod import controller, robot
 from daqd.hexapod.evaluator import Evaluator
 from daqd.hexapod.sim import REALITY_GAP, HexapodSim, Perturbation, SimConfig
@@ -228,7 +229,7 @@ def test_killed_worker_raises_not_hangs(random_params):
     victim = ev._procs[1]
     killer = threading.Timer(0.3, os.kill, (victim.pid, signal.SIGKILL))
     killer.start()
-    with pytest.raises(RuntimeError, match=r"worker 1 .*died"):
+    with pytest.raises(WorkerDied, match=r"worker 1 .*was killed by SIGKILL"):
         ev.evaluate(np.tile(random_params, (10, 1)))
     killer.join()
     assert not any(proc.is_alive() for proc in ev._procs)  # the survivor was stopped too

@@ -23,6 +23,7 @@ from multiprocessing.connection import wait
 
 import numpy as np
 
+from daqd.errors import WorkerDied
 from daqd.hexapod import controller
 from daqd.hexapod.sim import HexapodSim, Perturbation, SimConfig
 from daqd.trajectory import ACTION_DIM, STATE_DIM, Trajectory
@@ -32,6 +33,16 @@ from daqd.trajectory import ACTION_DIM, STATE_DIM, Trajectory
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 _STARTUP_TIMEOUT_S = 120.0
 _JOIN_TIMEOUT_S = 5.0
+
+
+def _ended(proc) -> str:
+    """How a dead worker ended, in words: a signal by name."""
+    proc.join(_JOIN_TIMEOUT_S)  # its pipe closes a moment before it can be reaped
+    code = proc.exitcode
+    if code is not None and code < 0:
+        with contextlib.suppress(ValueError):
+            return f"was killed by {signal.Signals(-code).name}"
+    return f"died (exit code {code})"
 
 
 class ParentGone(Exception):
@@ -166,12 +177,12 @@ class Evaluator:
         """The settled state every episode starts from ``(48,)``."""
         return self._start_state.copy()
 
-    def _fail(self, i: int, what: str):
+    def _fail(self, i: int, what: str, error=WorkerDied):
         proc = self._procs[i]
         self._closed = True
         self._finalizer.detach()
         _shutdown(self._procs, self._conns, graceful=False)
-        raise RuntimeError(f"simulator worker {i} ({proc.name}, pid {proc.pid}) {what}")
+        raise error(f"simulator worker {i} ({proc.name}, pid {proc.pid}) {what}")
 
     def _gather(self, workers, expected: str, timeout: float | None = None) -> list:
         """One reply from each of ``workers``, in order. Waits on every pipe and
@@ -189,7 +200,7 @@ class Evaluator:
                     replies[i] = self._read(i, expected)
                     pending.remove(i)
                 elif self._procs[i].sentinel in ready:
-                    self._fail(i, f"died (exit code {self._procs[i].exitcode})")
+                    self._fail(i, _ended(self._procs[i]))
         return [replies[i] for i in workers]
 
     def _read(self, i: int, expected: str):
@@ -197,12 +208,11 @@ class Evaluator:
         try:
             msg = self._conns[i].recv()
         except (EOFError, OSError):
-            proc.join(_JOIN_TIMEOUT_S)
-            self._fail(i, f"died (exit code {proc.exitcode})")
+            self._fail(i, _ended(proc))
         if msg[0] == "error":
-            self._fail(i, f"raised:\n{msg[1]}")
+            self._fail(i, f"raised:\n{msg[1]}", RuntimeError)
         if msg[0] != expected:
-            self._fail(i, f"sent an unexpected {msg[0]!r} message")
+            self._fail(i, f"sent an unexpected {msg[0]!r} message", RuntimeError)
         return msg[1:]
 
     def evaluate(self, params) -> Trajectory:
@@ -220,7 +230,7 @@ class Evaluator:
         busy = [i for i, c in enumerate(chunks) if len(c)]
         for i in busy:
             if not self._procs[i].is_alive():
-                self._fail(i, f"died (exit code {self._procs[i].exitcode})")
+                self._fail(i, _ended(self._procs[i]))
             try:
                 self._conns[i].send(("eval", chunks[i]))
             except OSError:

@@ -2,6 +2,7 @@
 
     python notes/novelty_precision.py RUN.h5 MODEL.h5 [OFFSPRING] > SETTING_seedS.csv
     python notes/novelty_precision.py --table SETTING_seedS.csv ...   # first and final model per run
+    python notes/novelty_precision.py --noise RUN.h5 [OFFSPRING] > SETTING_seedS_noise.csv
 
 Breeds OFFSPRING (default 300) unfiltered offspring of the run's final archive as
 ``daqd model-check`` does (the same genotypes: its breed() and seed), simulates each once,
@@ -19,6 +20,12 @@ fitness. Per model, one row:
 - ``mean_*``: the same decision on the members' mean trajectory;
 - ``all_*``: a filter that knows its error: a skill counts as added only if the archive
   takes it under every member's prediction (each member's own trajectory).
+
+``--noise`` replaces the model by the real outcome blurred by Gaussian noise of sd
+``k * l`` in each descriptor dimension (fitness exact; 50 draws per k), so that its rows say
+how small a model's error must be for its filter to beat the base rate: a row per k, with
+the median descriptor error in l that noise gives (1.18 k, the Rayleigh median) to hold
+against the model check's.
 
 The novelty decision only: a run's spread limit (``max_spread``), which also keeps
 uncertain skills out of imagination, is not applied here.
@@ -62,12 +69,19 @@ def table(paths) -> None:
         print("| " + " | ".join(str(v) for v in r) + " |")
 
 
+#: noise sd in units of l per descriptor dimension (--noise), and draws per sd
+NOISE_L = (0.25, 0.5, 1.0, 2.0, 4.0)
+DRAWS = 50
+
+
 def main():
     # (in a function: the simulator workers re-import this file)
-    run_path, model_path = sys.argv[1], sys.argv[2]
-    n = int(sys.argv[3]) if len(sys.argv) > 3 else 300
+    noise = sys.argv[1] == "--noise"
+    args = sys.argv[2:] if noise else sys.argv[1:]
+    run_path, model_path = args[0], None if noise else args[1]
+    rest = args[1:] if noise else args[2:]
+    n = int(rest[0]) if rest else 300
     run = h5.read_run(run_path)
-    content = h5.read_file(model_path, "daqd.dynamics_model")
     task = get_task(run.task)
     cfg = ArchiveConfig(**run.config["archive"])
     aggregate = (run.config.get("discovery") or {}).get("aggregate", "member0")
@@ -90,6 +104,21 @@ def main():
     with Evaluator(workers=1, config=SimConfig(**(run.config.get("sim") or {}))) as evaluator:
         real_desc, real_fit = task.evaluate(evaluator.evaluate(genotypes).states)
     real = added(base, real_desc, real_fit)
+    if noise:
+        rng = np.random.default_rng(run.seed)
+        rows = []
+        for k in NOISE_L:
+            draws = [added(base, real_desc + rng.normal(0.0, k * cfg.l, real_desc.shape), real_fit)
+                     for _ in range(DRAWS)]
+            rows.append({"algorithm": run.algo, "seed": run.seed, "noise_l": k,
+                         "median_error_l": round(k * np.sqrt(2 * np.log(2)), 2), "offspring": n,
+                         "real_added": round(real.mean(), 3),
+                         "imagined_added": round(np.mean([d.mean() for d in draws]), 3),
+                         "precision": round(np.mean([real[d].mean() for d in draws if d.any()]), 3),
+                         "recall": round(np.mean([d[real].mean() for d in draws]), 3) if real.any() else None})
+        print(pd.DataFrame(rows).to_csv(index=False), end="")
+        return
+    content = h5.read_file(model_path, "daqd.dynamics_model")
     models = models_by_count(content, run)
     start = np.asarray(content.data["start_state"], np.float64)
     rows = []

@@ -3,6 +3,7 @@
     python notes/novelty_precision.py RUN.h5 MODEL.h5 [OFFSPRING] > SETTING_seedS.csv
     python notes/novelty_precision.py --table SETTING_seedS.csv ...   # first and final model per run
     python notes/novelty_precision.py --noise RUN.h5 [OFFSPRING] > SETTING_seedS_noise.csv
+    python notes/novelty_precision.py --table *_noise.csv   # per noise level, over runs
 
 Breeds OFFSPRING (default 300) unfiltered offspring of the run's final archive as
 ``daqd model-check`` does (the same genotypes: its breed() and seed), simulates each once,
@@ -44,6 +45,18 @@ from daqd.models.ensemble import ProbabilisticEnsemble
 from daqd.models.imagination import aggregate_states, imagine
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
 from daqd.tasks import get_task
+
+def noise_table(paths) -> None:
+    """One Markdown row per noise level over the --noise CSVs: the lift's median and range."""
+    df = pd.concat([pd.read_csv(path) for path in paths])
+    df["lift"] = df.precision / df.real_added
+    rows = df.groupby("noise_l").agg(median_error_l=("median_error_l", "first"), runs=("lift", "size"),
+                                     imagined_added=("imagined_added", "median"), lift_median=("lift", "median"),
+                                     lift_min=("lift", "min"), lift_max=("lift", "max")).round(2).reset_index()
+    print("| " + " | ".join(rows.columns) + " |\n" + "|---" * len(rows.columns) + "|")
+    for r in rows.itertuples(index=False):
+        print("| " + " | ".join(str(v) for v in r) + " |")
+
 
 def table(paths) -> None:
     """One Markdown row per CSV (named SETTING_seedS.csv): the first and the final model,
@@ -140,4 +153,9 @@ def main():
 
 
 if __name__ == "__main__":
-    table(sys.argv[2:]) if sys.argv[1] == "--table" else main()
+    if sys.argv[1] == "--table":
+        noise = [p for p in sys.argv[2:] if "noise_l" in pd.read_csv(p, nrows=0).columns]
+        table([p for p in sys.argv[2:] if p not in noise]) if len(noise) < len(sys.argv[2:]) else None
+        noise_table(noise) if noise else None
+    else:
+        main()

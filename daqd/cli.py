@@ -669,7 +669,7 @@ def _add_reference(sub):
     ], cmd_reference, extra_files=lambda args: ([("--docs", d) for d in _reference_docs(args)], []),
         help="copy a finished run's tables and figures, with their provenance",
         description=(
-            "Copy RESULTS' tables and figures (*.csv, *.md, figures/*.png; never HDF5) into OUT, "
+            "Copy RESULTS' tables and figures (*.csv, *.md, figures/*.png, model_check/*/*.csv; never HDF5) into OUT, "
             "with the configuration files, the time of every Snakemake job (BENCHMARKS/**/*.tsv) "
             "and PROVENANCE.md (commit, uncommitted changes, machine, command). OUT is replaced "
             "as a whole: it must be empty, absent, or an earlier reference."))

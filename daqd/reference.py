@@ -23,8 +23,9 @@ import pandas as pd
 from daqd import atomic
 from daqd.errors import InputError
 
-#: what a reference holds, relative to the results folder
-PATTERNS = ("*.csv", "*.md", "figures/*.png")
+#: what a reference holds, relative to the results folder (the model check's per-run CSVs
+#: are the model-check figure's data)
+PATTERNS = ("*.csv", "*.md", "figures/*.png", "model_check/*/*.csv")
 PROVENANCE = "PROVENANCE.md"
 JOB_TIMES = "job_times.csv"
 

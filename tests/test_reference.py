@@ -23,6 +23,8 @@ def fake_results(root):
     (results / "figures" / "sample_efficiency.png").write_bytes(b"\x89PNG fake")
     (results / "discovery" / "omni" / "qd" / "seed0" / "run.h5").write_bytes(b"HDF5")
     (results / "discovery" / "omni" / "qd" / "seed0" / "notes.csv").write_text("deep,1\n")
+    (results / "model_check" / "daqd").mkdir(parents=True)
+    (results / "model_check" / "daqd" / "seed0.csv").write_text("algorithm,error_median_l\ndaqd,3.9\n")
     bench = root / "benchmarks" / "discover"
     bench.mkdir(parents=True)
     for seed, s in ((0, 61.5), (1, 70.25)):
@@ -59,8 +61,9 @@ def test_copies_tables_and_figures_with_their_provenance(tmp_path):
     written = write_reference(results, out, configs=[config], benchmarks=bench, repo=tmp_path,
                               command="snakemake -c2", wall_time_s=3725)
     names = {p.as_posix() for p in written}
-    assert names == {"table1.csv", "table1.md", "figures/sample_efficiency.png", "config/config.yaml",
-                     "job_times.csv", PROVENANCE}
+    assert names == {"table1.csv", "table1.md", "figures/sample_efficiency.png", "model_check/daqd/seed0.csv",
+                     "config/config.yaml", "job_times.csv", PROVENANCE}
+    assert (out / "model_check" / "daqd" / "seed0.csv").read_text() == "algorithm,error_median_l\ndaqd,3.9\n"
     assert (out / "table1.csv").read_text() == "algorithm,size\nDA-QD,12\n"
     assert (out / "config" / "config.yaml").read_text() == "seeds: [0, 1, 2]\n"
     text = (out / PROVENANCE).read_text()
@@ -138,13 +141,16 @@ def test_git_tracks_the_reference_and_ignores_the_outputs():
     assert ignored("results/discovery/omni/daqd/seed0/run.h5")
     assert not ignored("results/reference/table1.csv")
     assert not ignored("results/reference/figures/model_accuracy.png")
+    assert not ignored("results/reference/model_check/daqd/seed0.csv")
 
 
 def test_a_committed_reference_is_not_taken_for_outputs(tmp_path):
     wf = copy_workflow(tmp_path / "wf")
     ref = wf / "results" / "reference"
     (ref / "figures").mkdir(parents=True)
-    for name in ("table1.csv", "table1.md", "sample_efficiency_ratio.csv", "figures/model_accuracy.png"):
+    (ref / "model_check" / "daqd").mkdir(parents=True)
+    for name in ("table1.csv", "table1.md", "sample_efficiency_ratio.csv", "figures/model_accuracy.png",
+                 "model_check/daqd/seed0.csv"):
         (ref / name).write_text("reference\n")
     assert dry_run(wf) == expected_jobs(merged_config())
 

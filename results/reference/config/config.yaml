@@ -7,11 +7,11 @@
 # (not with --config for nested keys: Snakemake parses those as strings).
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
-# Budgets are sized for `snakemake -c2 results/table1.csv` in under an hour on a 2-core
-# machine (`daqd bench`: ~10 simulator evaluations/s per worker, ~180 imagined rollouts/s
-# and ~26 training steps/s for the [500, 500] ensemble). Measured for one seed with one core
-# partly busy elsewhere: DA-QD 4.7 min, transfer 1 min, QD (Upp. Baseline) 8.6 min,
-# QD (Equivalent) 0.5 min, 15 min in all; about half of that on two free cores.
+# Budgets are the paper's scaled down for a 2-core machine. With both DA-QDs,
+# `snakemake -c2 results/table1.csv` is about two hours of job time (the invariant model's
+# three discoveries about one of them), the authors' DA-QD alone about one; the measured job
+# times are in results/reference/job_times.csv and docs/results.md ("Where the time goes";
+# `daqd bench` measures this machine's rates).
 
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]
@@ -53,6 +53,18 @@ training:
   train_every_iterations: 40
   train_every_evals: 500
 
+# DA-QD (invariant model), `daqd-inv`: our departure from the paper, beside the authors'
+# DA-QD (which reads only the sections above). Each element is a switch; false (or null)
+# leaves the shared section's value (docs/decisions.md §3.8).
+invariant:
+  heading_state: true          # model state in the heading frame, without x, y, yaw
+  holdout_by_episode: true     # early-stopping holdout of whole episodes
+  max_steps: 100000            # gradient-step cap per call: early stopping ends each call
+  mean_of_members: false       # true: imagined skills scored on the members' mean
+  position_disagreement: true  # uncertainty = spread of the members' final positions (m)
+  max_spread: null             # e.g. 2.0: no imagined addition that spreads more than 2 l
+  # (mean_of_members and max_spread off: at B = 1,000 they cost the ratio ~0.5; notes/learner.md)
+
 # M-QD direct model (genotype -> descriptor, fitness).
 direct:
   hidden: 64
@@ -60,16 +72,25 @@ direct:
 
 # Fig. 3 (paper V-B): omni task, real evaluations per algorithm.
 sample_efficiency:
-  algorithms: [random, qd, mqd, daqd]
+  algorithms: [random, qd, mqd, daqd, daqd-inv]
   budget:
     random: 5000       # 5 x B: Fig. 3's random baseline (10,000 added ~40 min to `snakemake -c2` on 2 cores)
     qd: 20000          # 20 x DA-QD's B, the paper's ratio (10^6 vs 5*10^4); also QD@upper of the navigation experiment
     mqd: 3000          # 3 x B: M-QD's ratio is read at its own budget
     daqd: 1000         # also the DA-QD model reused by Table I, and DA-QD@B in navigation
+    daqd-inv: 1000     # the invariant DA-QD at the same B
     map-elites: 10000  # used when map-elites is listed in `algorithms` (grid: see `grid:` in the schema)
   repertoire_figure: {algorithm: daqd, seed: 0}   # results/figures/repertoire_omni.png
 
-# Table I (paper V-C): the DA-QD omni model reused on the forward task.
+# daqd model-check: each model of Fig. 3 (M-QD's direct model, the DA-QDs' dynamics models) on
+# offspring it did not choose, at these
+# real-evaluation counts (snapshots of the model; a snapshot does not change the run) and
+# at the end. results/model_check/{algo}/seed{S}.csv, results/figures/model_check.png.
+model_check:
+  offspring: 300
+  snapshots: [250, 500, 750]
+
+# Table I (paper V-C): each DA-QD omni model of Fig. 3 reused on the forward task.
 continual:
   imagined: 5000       # imagined rollouts of QD in imagination
   few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
@@ -78,7 +99,7 @@ continual:
 
 # Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
 navigation:
-  repertoires: [daqd, qd, qd_upper]   # DA-QD@B, QD@B (snapshot of the long qd run), QD@upper
+  repertoires: [daqd, daqd-inv, qd, qd_upper]   # DA-QD@B (each model), QD@B (snapshot of the long qd run), QD@upper
   qd_snapshot: null    # B for QD@B in real evaluations; null = sample_efficiency.budget.daqd
   damages: [none, 1]   # `none` or the index (0-5) of a removed leg; leg 1 = middle right
   worlds: [sim, reality-gap]

@@ -765,7 +765,7 @@ def main(argv=None) -> int:
             raise
         resumes = getattr(args, "extra_files", None) is _checkpoint_outputs
         print(f"daqd {args.command}: failed: {e}; "
-              + ("rerunning the same command resumes from its last checkpoint" if resumes
+              + ("rerunning the same command resumes from its last checkpoint, if it wrote one" if resumes
                  else "no output was written; rerun the command"), file=sys.stderr)
         return 1
     return 0

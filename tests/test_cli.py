@@ -359,7 +359,7 @@ def test_a_dead_simulator_worker_is_one_line_exit_1_and_says_whether_a_rerun_res
     assert main(run) == 1
     err = capsys.readouterr().err
     assert err.startswith("daqd discover: failed: simulator worker 1") and len(err.splitlines()) == 1
-    assert err.endswith("rerunning the same command resumes from its last checkpoint\n")
+    assert err.endswith("rerunning the same command resumes from its last checkpoint, if it wrote one\n")
     with pytest.raises(WorkerDied):
         main(["--debug", *run])
 

@@ -46,16 +46,19 @@ from daqd.models.imagination import aggregate_states, imagine
 from daqd.qd.archive import ArchiveConfig, UnstructuredArchive
 from daqd.tasks import get_task
 
+def _markdown(df: pd.DataFrame) -> None:
+    print("| " + " | ".join(df.columns) + " |\n" + "|---" * len(df.columns) + "|")
+    for r in df.itertuples(index=False):
+        print("| " + " | ".join(str(v) for v in r) + " |")
+
+
 def noise_table(paths) -> None:
     """One Markdown row per noise level over the --noise CSVs: the lift's median and range."""
     df = pd.concat([pd.read_csv(path) for path in paths])
     df["lift"] = df.precision / df.real_added
-    rows = df.groupby("noise_l").agg(median_error_l=("median_error_l", "first"), runs=("lift", "size"),
-                                     imagined_added=("imagined_added", "median"), lift_median=("lift", "median"),
-                                     lift_min=("lift", "min"), lift_max=("lift", "max")).round(2).reset_index()
-    print("| " + " | ".join(rows.columns) + " |\n" + "|---" * len(rows.columns) + "|")
-    for r in rows.itertuples(index=False):
-        print("| " + " | ".join(str(v) for v in r) + " |")
+    _markdown(df.groupby("noise_l").agg(median_error_l=("median_error_l", "first"), runs=("lift", "size"),
+                                        imagined_added=("imagined_added", "median"), lift_median=("lift", "median"),
+                                        lift_min=("lift", "min"), lift_max=("lift", "max")).round(2).reset_index())
 
 
 def table(paths) -> None:
@@ -76,10 +79,7 @@ def table(paths) -> None:
                 row[f"{when}_{prefix}imagined"] = r[f"{prefix}imagined_added"]
                 row[f"{when}_{prefix}lift"] = round(r[f"{prefix}precision"] / base, 2)
         rows.append(row)
-    df = pd.DataFrame(rows).sort_values(["setting", "seed"])
-    print("| " + " | ".join(df.columns) + " |\n" + "|---" * len(df.columns) + "|")
-    for r in df.itertuples(index=False):
-        print("| " + " | ".join(str(v) for v in r) + " |")
+    _markdown(pd.DataFrame(rows).sort_values(["setting", "seed"]))
 
 
 #: noise sd in units of l per descriptor dimension (--noise), and draws per sd
@@ -87,75 +87,71 @@ NOISE_L = (0.25, 0.5, 1.0, 2.0, 4.0)
 DRAWS = 50
 
 
-def main():
-    # (in a function: the simulator workers re-import this file)
-    noise = sys.argv[1] == "--noise"
-    args = sys.argv[2:] if noise else sys.argv[1:]
-    run_path, model_path = args[0], None if noise else args[1]
-    rest = args[1:] if noise else args[2:]
-    n = int(rest[0]) if rest else 300
+def scores(real: np.ndarray, imagined: np.ndarray) -> dict:
+    """A filter's share of offspring it takes, and its precision and recall against the
+    archive's real decisions (NaN where nothing is taken, or nothing is really added)."""
+    nan = float("nan")
+    return {"imagined_added": imagined.mean(),
+            "precision": real[imagined].mean() if imagined.any() else nan,
+            "recall": imagined[real].mean() if real.any() else nan}
+
+
+def main(run_path, model_path=None, n="300"):
+    """The model rows of MODEL_PATH, or with no model the --noise rows.
+    (In a function: the simulator workers re-import this file.)"""
+    n = int(n)
     run = h5.read_run(run_path)
     task = get_task(run.task)
     cfg = ArchiveConfig(**run.config["archive"])
     aggregate = (run.config.get("discovery") or {}).get("aggregate", "member0")
+    # the run's own rows in its order (re-adding them would let the eps and k rules drop some)
+    base = UnstructuredArchive.from_state(
+        {"genotypes": run.genotypes, "descriptors": run.descriptors, "fitness": run.fitness}, cfg.l, cfg.eps, cfg.k)
+    genotypes = breed(run, n, run.seed)
 
-
-    def archive() -> UnstructuredArchive:
-        # the run's own rows in its order (re-adding them would let the eps and k rules drop some)
-        state = {"genotypes": run.genotypes, "descriptors": run.descriptors, "fitness": run.fitness}
-        return UnstructuredArchive.from_state(state, cfg.l, cfg.eps, cfg.k)
-
-
-    def added(base: UnstructuredArchive, descriptors, fitness) -> np.ndarray:
+    def added(descriptors, fitness) -> np.ndarray:
         """Whether the archive takes each candidate offered alone."""
         return np.array([base.copy().add(g[None], d[None], f[None])[0] > 0
                          for g, d, f in zip(genotypes, descriptors, fitness)])
 
-
-    base = archive()
-    genotypes = breed(run, n, run.seed)
     with Evaluator(workers=1, config=SimConfig(**(run.config.get("sim") or {}))) as evaluator:
         real_desc, real_fit = task.evaluate(evaluator.evaluate(genotypes).states)
-    real = added(base, real_desc, real_fit)
-    if noise:
+    real = added(real_desc, real_fit)
+    rows = []
+    if model_path is None:
         rng = np.random.default_rng(run.seed)
-        rows = []
         for k in NOISE_L:
-            draws = [added(base, real_desc + rng.normal(0.0, k * cfg.l, real_desc.shape), real_fit)
-                     for _ in range(DRAWS)]
+            draws = pd.DataFrame([scores(real, added(real_desc + rng.normal(0.0, k * cfg.l, real_desc.shape), real_fit))
+                                  for _ in range(DRAWS)])
             rows.append({"algorithm": run.algo, "seed": run.seed, "noise_l": k,
                          "median_error_l": round(k * np.sqrt(2 * np.log(2)), 2), "offspring": n,
-                         "real_added": round(real.mean(), 3),
-                         "imagined_added": round(np.mean([d.mean() for d in draws]), 3),
-                         "precision": round(np.mean([real[d].mean() for d in draws if d.any()]), 3),
-                         "recall": round(np.mean([d[real].mean() for d in draws]), 3) if real.any() else None})
-        print(pd.DataFrame(rows).to_csv(index=False), end="")
-        return
-    content = h5.read_file(model_path, "daqd.dynamics_model")
-    models = models_by_count(content, run)
-    start = np.asarray(content.data["start_state"], np.float64)
-    rows = []
-    for n_evals in sorted(models):
-        model = ProbabilisticEnsemble.from_state(models[n_evals])
-        trajectory = imagine(model, genotypes, start)
-        row = {"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, "offspring": n,
-               "real_added": round(real.mean(), 3)}
-        per_member = [added(base, *task.evaluate(states)) for states in trajectory.states]
-        filters = {"": added(base, *task.evaluate(aggregate_states(trajectory, aggregate))),
-                   "mean_": added(base, *task.evaluate(aggregate_states(trajectory, "mean"))),
-                   "all_": np.logical_and.reduce(per_member)}
-        for prefix, imagined in filters.items():
-            row |= {f"{prefix}imagined_added": round(imagined.mean(), 3),
-                    f"{prefix}precision": round(real[imagined].mean(), 3) if imagined.any() else None,
-                    f"{prefix}recall": round(imagined[real].mean(), 3) if real.any() else None}
-        rows.append(row)
+                         "real_added": round(real.mean(), 3)} | draws.mean().round(3).to_dict())
+    else:
+        content = h5.read_file(model_path, "daqd.dynamics_model")
+        models = models_by_count(content, run)
+        start = np.asarray(content.data["start_state"], np.float64)
+        for n_evals in sorted(models):
+            trajectory = imagine(ProbabilisticEnsemble.from_state(models[n_evals]), genotypes, start)
+            filters = {"": added(*task.evaluate(aggregate_states(trajectory, aggregate))),
+                       "mean_": added(*task.evaluate(aggregate_states(trajectory, "mean"))),
+                       "all_": np.logical_and.reduce([added(*task.evaluate(states)) for states in trajectory.states])}
+            row = {"algorithm": run.algo, "seed": run.seed, "n_evals": n_evals, "offspring": n,
+                   "real_added": round(real.mean(), 3)}
+            for prefix, imagined in filters.items():
+                row |= {f"{prefix}{k}": round(v, 3) for k, v in scores(real, imagined).items()}
+            rows.append(row)
     print(pd.DataFrame(rows).to_csv(index=False), end="")
 
 
 if __name__ == "__main__":
-    if sys.argv[1] == "--table":
-        noise = [p for p in sys.argv[2:] if "noise_l" in pd.read_csv(p, nrows=0).columns]
-        table([p for p in sys.argv[2:] if p not in noise]) if len(noise) < len(sys.argv[2:]) else None
-        noise_table(noise) if noise else None
+    command, *args = sys.argv[1:]
+    if command == "--table":
+        noise = [p for p in args if "noise_l" in pd.read_csv(p, nrows=0).columns]
+        if len(noise) < len(args):
+            table([p for p in args if p not in noise])
+        if noise:
+            noise_table(noise)
+    elif command == "--noise":
+        main(args[0], None, *args[1:])
     else:
-        main()
+        main(command, *args)

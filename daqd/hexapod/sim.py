@@ -368,8 +368,9 @@ class HexapodSim:
     def place(self, x: float, y: float, yaw: float):
         """Put the settled robot at world pose (x, y, yaw), joints as settled."""
         self.restore()
-        turn = _rotation().from_euler("z", yaw - heading(self._settled_quat))
-        quat = (turn * _rotation().from_quat(self._settled_quat)).as_quat()
+        rotation = _rotation()
+        turn = rotation.from_euler("z", yaw - heading(self._settled_quat))
+        quat = (turn * rotation.from_quat(self._settled_quat)).as_quat()
         self._call(p.resetBasePositionAndOrientation, self._robot, [x, y, self._settled_pos[2]], quat)
         lin, ang = self._call(p.getBaseVelocity, self._robot)
         self._call(p.resetBaseVelocity, self._robot, turn.apply(lin), turn.apply(ang))

@@ -63,6 +63,7 @@ invariant:
   mean_of_members: false       # true: imagined skills scored on the members' mean
   position_disagreement: true  # uncertainty = spread of the members' final positions (m)
   max_spread: null             # e.g. 2.0: no imagined addition that spreads more than 2 l
+  model_step: 5                # control steps per model prediction: 60 per episode, not 300
   # (mean_of_members and max_spread off: at B = 1,000 they cost the ratio ~0.5; notes/learner.md)
 
 # M-QD direct model (genotype -> descriptor, fitness).

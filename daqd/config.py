@@ -122,16 +122,17 @@ def require(condition: bool, message: str):
 # --- bounds written once: checked here and exported to the workflow's JSON schema --------
 
 
-def param(default, *, ge=None, gt=None, le=None, lt=None, item_ge=None, item_gt=None,
+def param(default, *, ge=None, gt=None, le=None, lt=None, divides=None, item_ge=None, item_gt=None,
           min_items=None, doc: str = ""):
     """A config field with its range: ``ge``/``gt``/``le``/``lt`` bound a number,
+    ``divides`` asks an integer to divide that one (the schema lists the divisors),
     ``item_ge``/``item_gt``/``min_items`` a tuple of numbers; ``doc`` says what it is.
 
     :func:`check_bounds` enforces the range in ``__post_init__`` and
     :func:`dataclass_schema` writes the same range into the JSON schema, so the
     package and ``workflow/schemas/config.schema.yaml`` cannot disagree.
     """
-    bounds = {k: v for k, v in dict(ge=ge, gt=gt, le=le, lt=lt, item_ge=item_ge, item_gt=item_gt,
+    bounds = {k: v for k, v in dict(ge=ge, gt=gt, le=le, lt=lt, divides=divides, item_ge=item_ge, item_gt=item_gt,
                                     min_items=min_items).items() if v is not None}
     return dataclasses.field(default=default, metadata={"bounds": bounds, "doc": doc})
 
@@ -139,6 +140,8 @@ def param(default, *, ge=None, gt=None, le=None, lt=None, item_ge=None, item_gt=
 def _range_text(b: dict) -> str:
     lo = ("[", b["ge"]) if "ge" in b else ("(", b["gt"]) if "gt" in b else None
     hi = (b["le"], "]") if "le" in b else (b["lt"], ")") if "lt" in b else None
+    if "divides" in b:
+        return f"a divisor of {b['divides']}"
     if lo and hi:
         return f"in {lo[0]}{lo[1]}, {hi[0]}{hi[1]}"
     if lo:
@@ -148,12 +151,17 @@ def _range_text(b: dict) -> str:
     return ""
 
 
+def divisors(n: int) -> list[int]:
+    return [d for d in range(1, n + 1) if n % d == 0]
+
+
 def _within(value, b: dict) -> bool:
     return not (
         ("ge" in b and not value >= b["ge"])
         or ("gt" in b and not value > b["gt"])
         or ("le" in b and not value <= b["le"])
         or ("lt" in b and not value < b["lt"])
+        or ("divides" in b and value not in divisors(b["divides"]))
     )
 
 
@@ -215,6 +223,8 @@ def dataclass_schema(cls, description: str | None = None) -> dict:
         for key, json_key in _JSON_BOUNDS.items():
             if key in b:
                 target[json_key] = b[key]
+        if "divides" in b:
+            target["enum"] = divisors(b["divides"])
         if target.get("type") == "array":
             if "min_items" in b:
                 target["minItems"] = b["min_items"]

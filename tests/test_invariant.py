@@ -134,6 +134,7 @@ def test_the_invariant_algorithm_resolves_its_sections_and_refuses_bad_combinati
     typed = typed_sections("daqd-inv", OMNI, {})
     assert typed["ensemble"].state == "heading" and typed["ensemble"].disagreement == "position"
     assert typed["training"].holdout_split == "episode" and typed["training"].max_steps == 100_000
+    assert typed["ensemble"].step == 5
     # the members' mean and the spread limit are switches, off by default (they cost the ratio)
     assert typed["discovery"].aggregate == "member0" and typed["discovery"].max_spread is None
     on = typed_sections("daqd-inv", OMNI, {"invariant": {"mean_of_members": True, "max_spread": 2.0}})
@@ -146,6 +147,9 @@ def test_the_invariant_algorithm_resolves_its_sections_and_refuses_bad_combinati
     # the authors' DA-QD is unchanged
     daqd = typed_sections("daqd", OMNI, {})
     assert daqd["ensemble"].state == "authors" and daqd["discovery"].aggregate == "member0"
+    assert daqd["ensemble"].step == 1
+    with pytest.raises(ConfigError, match="invariant.model_step must be a divisor of 300, got 7"):
+        typed_sections("daqd-inv", OMNI, {"invariant": {"model_step": 7}})
     with pytest.raises(ConfigError, match="disagreement: position"):
         typed_sections("daqd", OMNI, {"discovery": {"max_spread": 1.0}})
     with pytest.raises(ConfigError, match="base_velocity_frame"):
@@ -199,3 +203,82 @@ def test_a_tiny_invariant_run_writes_a_heading_model(tmp_path):
     model, start, _ = load_model(path)
     assert model.config.state == "heading" and model.config.disagreement == "position"
     assert h5.read_file(path, "daqd.dynamics_model").attrs["architecture"]
+
+
+# --- the model's time step --------------------------------------------------------------
+
+
+def test_coarse_episodes_are_every_kth_state_and_the_windows_of_actions_between():
+    from daqd.models.frames import coarsen
+
+    rng = np.random.default_rng(0)
+    states, actions = rng.random((2, T + 1, 48)), rng.random((2, T, 18))
+    s, a = coarsen(states, actions, 5)
+    assert s.shape == (2, 61, 48) and a.shape == (2, 60, 90)
+    np.testing.assert_array_equal(s[:, 7], states[:, 35])
+    np.testing.assert_array_equal(a[:, 7].reshape(2, 5, 18), actions[:, 35:40])  # in time order
+    s1, a1 = coarsen(states, actions, 1)
+    np.testing.assert_array_equal(s1, states)
+    np.testing.assert_array_equal(a1, actions)
+    with pytest.raises(ValueError, match="does not divide"):
+        coarsen(states, actions, 7)
+
+
+@pytest.mark.parametrize("state", ["authors", "heading"])
+def test_a_coarse_model_predicts_every_kth_state_and_interpolates_between(state):
+    """Imagination with step k = T/k predictions, each from the state and the window of k
+    actions, and the control steps in between on the line between two predictions."""
+    from daqd.hexapod.controller import targets_batch
+    from daqd.models.frames import heading_features, heading_states
+
+    k = 5
+    model = ProbabilisticEnsemble(dataclasses.replace(HEADING, state=state, step=k), seed=1)
+    assert model.in_dim == (46 if state == "heading" else 48) + 18 * k
+    genotypes = np.random.default_rng(0).random((3, 36))
+    start = turning_states(1)[0, 0]
+    traj = imagine(model, genotypes, start)
+    assert traj.states.shape == (4, 3, T + 1, 48) and traj.actions.shape == (4, 3, T, 18)
+    windows = torch.from_numpy(targets_batch(genotypes).astype(np.float32).reshape(3, T // k, 18 * k))
+    # the same rollout by hand, with the unfolded network
+    s = np.broadcast_to(start, (4, 3, 48)).astype(np.float64)
+    if state == "heading":
+        feats, yaw = heading_features(s)
+        pose = np.stack([s[..., POS.start], s[..., POS.start + 1], yaw], -1)
+    for j in range(4):  # the first few predictions
+        np.testing.assert_allclose(traj.states[:, :, j * k], s, atol=2e-4)
+        with torch.no_grad():
+            if state == "authors":
+                s = s + model.predict_delta(torch.tensor(s, dtype=torch.float32), windows[:, j]).numpy()
+                continue
+            d = model.predict_delta(torch.tensor(feats, dtype=torch.float32), windows[:, j]).numpy().astype(np.float64)
+        c, sn = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+        feats = feats + d[..., :46]
+        pose = pose + np.stack([c * d[..., 46] - sn * d[..., 47], sn * d[..., 46] + c * d[..., 47], d[..., 48]], -1)
+        s = heading_states(feats, pose)
+    # in between: on the line, exactly
+    a, b = traj.states[:, :, 10], traj.states[:, :, 15]
+    np.testing.assert_allclose(traj.states[:, :, 12], a + (b - a) * 0.4, rtol=1e-5, atol=1e-6)
+
+
+def test_a_coarse_surrogate_learns_from_coarse_transitions_and_derives_their_actions():
+    """The buffer holds (s_t, a_t..a_t+k-1, s_t+k), t = 0, k, ...: the real episode's states,
+    not interpolated; the actions a checkpoint derives from the genotype are those, bit for
+    bit (so a resumed run rebuilds the same ring)."""
+    from daqd.hexapod.controller import targets_batch
+    from daqd.models.surrogates import DynamicsSurrogate
+    from fakes import fake_states
+
+    sur = DynamicsSurrogate(OMNI, np.zeros(48), dataclasses.replace(HEADING, step=10),
+                            TrainingConfig(holdout_split="episode", max_steps=5, batch_size=16), seed=0)
+    genotypes = np.random.default_rng(0).random((4, 36))
+    real = Trajectory(fake_states(genotypes), targets_batch(genotypes))
+    sur.observe(genotypes, real)
+    s, a, s1 = sur.buffer.arrays()
+    assert len(s) == 4 * 30 and sur.buffer.episode_length == 30 and sur.buffer.capacity == 100_000
+    np.testing.assert_array_equal(s.reshape(4, 30, 48), real.states[:, :-1:10].astype(np.float32))
+    np.testing.assert_array_equal(s1.reshape(4, 30, 48), real.states[:, 10::10].astype(np.float32))
+    derived = sur.episode_actions(genotypes, 30)
+    assert derived.shape == (4, 30, 180)
+    assert derived.tobytes() == a.reshape(4, 30, 180).tobytes()
+    assert sur.maybe_train(0)["n_transitions"] == 120
+    assert sur.summary()["architecture"]["layer_sizes"][0] == 46 + 180

@@ -190,6 +190,9 @@ def _edge_values(b: dict, tp) -> list:
             edge = b[key]
             delta = 1 if tp is int else 1e-6 * max(1.0, abs(edge))
             out += [edge - delta, edge, edge + delta]
+    if "divides" in b:
+        n = b["divides"]
+        out += [-n, 0, 1, 2, 7, n - 1, n, n + 1, 2 * n]  # for 300: divisors 1, 2, n; the rest not
     return [tp(v) if tp is int else float(v) for v in out]
 
 

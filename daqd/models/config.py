@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 
 from daqd.config import check_bounds, from_dict, param, require, to_dict
+from daqd.trajectory import T
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,10 @@ class EnsembleConfig:
         "state", doc="a skill's uncertainty: the members' mean |gap| over the 48 final state dimensions "
                      "(state, the authors'), or the mean distance (m) of the members' final (x, y) from "
                      "their mean (position)")
+    step: int = param(1, divides=T, doc="control steps per prediction: the model predicts the change over "
+                                         "this many 10 ms steps from the state and the actions of that "
+                                         "window, so an episode is T / step compounding predictions "
+                                         "(1: the authors'); a divisor of the episode's 300 steps")
 
     def __post_init__(self):
         check_bounds(self, "ensemble")
@@ -173,6 +178,10 @@ class InvariantConfig:
                                                   "for Table I's few-shot choice (ensemble.disagreement: position)")
     max_spread: float | None = param(None, gt=0, doc="imagination adds no skill whose members' final positions "
                                                      "spread more than this many l; null = no limit")
+    model_step: int = param(5, divides=T, doc="control steps per model prediction (ensemble.step; 1: the "
+                                               "authors' 10 ms): 5 makes an episode 60 predictions, and "
+                                               "the forward descriptor, which reads every 5th state, reads "
+                                               "only predicted ones")
 
     def __post_init__(self):
         check_bounds(self, "invariant")
@@ -183,7 +192,8 @@ class InvariantConfig:
 
         ensemble = dataclasses.replace(
             ensemble, state="heading" if self.heading_state else ensemble.state,
-            disagreement="position" if self.position_disagreement else ensemble.disagreement)
+            disagreement="position" if self.position_disagreement else ensemble.disagreement,
+            step=self.model_step)
         training = dataclasses.replace(
             training, holdout_split="episode" if self.holdout_by_episode else training.holdout_split,
             max_steps=self.max_steps)

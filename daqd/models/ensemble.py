@@ -44,7 +44,7 @@ class ProbabilisticEnsemble(torch.nn.Module):
         super().__init__()
         self.config = config
         generator = torch.Generator().manual_seed(int(seed))
-        self.representation = representation(config.state)
+        self.representation = representation(config.state, config.step)
         self.in_dim, self.out_dim = self.representation.in_dim, self.representation.out_dim
         sizes = (self.in_dim, *config.hidden, 2 * self.out_dim)
         E = config.members
@@ -245,14 +245,16 @@ class ProbabilisticEnsemble(torch.nn.Module):
     def architecture(self) -> dict:
         """A JSON-able description of the network (for the model file and inspect)."""
         sizes = [self.in_dim, *self.config.hidden, 2 * self.out_dim]
+        actions = "18" if self.config.step == 1 else f"18 x {self.config.step} control steps"
         return {
             "type": "probabilistic_ensemble",
             "members": self.members,
             "layer_sizes": sizes,
             "activation": "relu",
             "state": self.config.state,
-            "inputs": ("standardised (s 48, a 18)" if self.config.state == "authors"
-                       else "standardised (heading-frame features 46, a 18)"),
+            "step": self.config.step,
+            "inputs": (f"standardised (s 48, a {actions})" if self.config.state == "authors"
+                       else f"standardised (heading-frame features 46, a {actions})"),
             "outputs": (f"mean and log-std of standardised delta s ({self.out_dim} + {self.out_dim})"
                         if self.config.state == "authors" else
                         f"mean and log-std of the standardised feature change and heading-frame pose change "

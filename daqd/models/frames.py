@@ -18,6 +18,10 @@ Two representations, named by ``EnsembleConfig.state``:
     learnt from one start is predicted the same from any start and heading.
 
 Both need the recorded base velocities in the body frame (``sim.base_velocity_frame``).
+
+Either can predict over a coarser time step (``EnsembleConfig.step`` = k): the change from
+state t to state t + k, from the state and the k actions of the window (18 k inputs), so
+that an episode is 300 / k compounding predictions instead of 300 (:func:`coarsen`).
 """
 
 from __future__ import annotations
@@ -98,13 +102,30 @@ def heading_states(features: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return out
 
 
+def coarsen(states: np.ndarray, actions: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes on the model's time step: states (..., T+1, S) -> every ``step``-th state
+    (..., T/step + 1, S), actions (..., T, A) -> the windows of ``step`` actions between
+    them, flattened in time order (..., T/step, step A). ``step`` 1 keeps every state and action."""
+    return states[..., ::step, :], action_windows(actions, step)
+
+
+def action_windows(actions: np.ndarray, step: int) -> np.ndarray:
+    """Actions (..., T, A) -> the windows of ``step`` of them (..., T/step, step A)."""
+    t = actions.shape[-2]
+    if t % step:
+        raise ValueError(f"a model step of {step} control steps does not divide episodes of {t}")
+    return actions.reshape(*actions.shape[:-2], t // step, step * actions.shape[-1])
+
+
 @dataclass(frozen=True)
 class Representation:
-    """Model inputs and targets from real transitions; ``in_dim`` counts the actions too."""
+    """Model inputs and targets from real transitions; ``in_dim`` counts the actions too
+    (``step`` of them per prediction)."""
 
     name: str
     in_dim: int
     out_dim: int
+    step: int = 1
 
     def inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         if self.name == "authors":
@@ -131,8 +152,10 @@ REPRESENTATIONS = {
 }
 
 
-def representation(name: str) -> Representation:
+def representation(name: str, step: int = 1) -> Representation:
+    """The representation ``name`` predicting over ``step`` control steps."""
     try:
-        return REPRESENTATIONS[name]
+        base = REPRESENTATIONS[name]
     except KeyError:
         raise ValueError(f"unknown model state {name!r}; choose one of {sorted(REPRESENTATIONS)}") from None
+    return Representation(name, base.in_dim + (step - 1) * ACTION_DIM, base.out_dim, step)

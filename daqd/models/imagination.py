@@ -10,6 +10,12 @@ the output layer, which is also cut to its 48 mean columns (log-std is unused in
 rollouts). The loop then is three in-place ``baddbmm`` into preallocated buffers
 per step. Folding changes float32 rounding, so rollouts agree with
 ``ProbabilisticEnsemble.step`` to float tolerance, not bit for bit.
+
+A model on a coarser time step (``EnsembleConfig.step`` = k) rolls out T / k predictions,
+each from the window of k actions, and its states are laid back on the control grid by
+linear interpolation (:func:`refine`): exact at every k-th step and at the end (which
+is all the omni task reads; the forward descriptor reads every 5th state, exact for k
+dividing 5), so the tasks score an imagined episode as they score a real one.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import torch
 
 from daqd.hexapod.controller import targets_batch
 from daqd.models.ensemble import ProbabilisticEnsemble
+from daqd.models.frames import action_windows
 from daqd.trajectory import POS, STATE_DIM, T, Trajectory
 
 
@@ -50,7 +57,8 @@ def _mlp(layers, x, hidden, out) -> None:
 
 
 def _rollout(layers, start: torch.Tensor, actions: torch.Tensor, states: torch.Tensor) -> None:
-    """Fill states (E, b, T+1, 48) from start (48,) under actions (b, T, 18)."""
+    """Fill states (E, b, n+1, 48) from start (48,) under actions (b, n, 18 k): n predictions
+    of k control steps each."""
     E, b = states.shape[:2]
     x = torch.empty(E, b, layers[0][0].shape[1])  # [s, a] of the current step
     hidden = [torch.empty(E, b, w.shape[2]) for w, _ in layers[:-1]]
@@ -99,6 +107,19 @@ def _rollout_heading(layers, start: np.ndarray, actions: torch.Tensor, states: t
     states.copy_(torch.from_numpy(heading_states(feats.numpy(), pose).astype(np.float32)))
 
 
+def refine(coarse: torch.Tensor, step: int, out: torch.Tensor) -> None:
+    """Fill ``out`` (..., T+1, S) from states every ``step`` control steps (..., T/step + 1, S),
+    linearly in between."""
+    if step == 1:
+        out.copy_(coarse)
+        return
+    lead, n = coarse.shape[:-2], coarse.shape[-2] - 1
+    frac = (torch.arange(step, dtype=coarse.dtype) / step)[:, None]
+    a, b = coarse[..., :-1, None, :], coarse[..., 1:, None, :]
+    out[..., :-1, :] = (a + (b - a) * frac).reshape(*lead, n * step, coarse.shape[-1])
+    out[..., -1, :] = coarse[..., -1, :]
+
+
 def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None = None) -> Trajectory:
     """Imagined episodes of ``params`` (B, 36) from ``start_state`` (48,).
 
@@ -118,13 +139,17 @@ def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None
         start = torch.as_tensor(np.asarray(start_state, np.float32))
         if start.shape != (STATE_DIM,):
             raise ValueError(f"start_state must have shape ({STATE_DIM},), got {tuple(start.shape)}")
-        acts = torch.from_numpy(actions)
+        k = model.config.step
+        acts = torch.from_numpy(action_windows(actions, k))  # (B, T/k, 18 k)
         for lo in range(0, B, chunk):
+            part = acts[lo : lo + chunk]
+            coarse = states[:, lo : lo + chunk] if k == 1 else torch.empty(E, len(part), T // k + 1, STATE_DIM)
             if model.config.state == "heading":
-                _rollout_heading(layers, np.asarray(start_state, np.float64), acts[lo : lo + chunk],
-                                 states[:, lo : lo + chunk])
+                _rollout_heading(layers, np.asarray(start_state, np.float64), part, coarse)
             else:
-                _rollout(layers, start, acts[lo : lo + chunk], states[:, lo : lo + chunk])
+                _rollout(layers, start, part, coarse)
+            if k > 1:
+                refine(coarse, k, states[:, lo : lo + chunk])
     return Trajectory(states.numpy(), np.broadcast_to(actions, (E, *actions.shape)))
 
 

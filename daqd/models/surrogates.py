@@ -12,7 +12,8 @@ initial weights from the "torch_init" stream (``daqd.rng``), never from the
 loop's stream.
 
 Transitions: a real episode has 301 states and 300 actions, so it yields 300
-transitions (s_t, a_t, s_{t+1}), t = 0..299.
+transitions (s_t, a_t, s_{t+1}), t = 0..299; for a model on a coarser time step
+(``EnsembleConfig.step`` = k) 300 / k transitions (s_t, a_t..a_{t+k-1}, s_{t+k}), t = 0, k, ...
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from daqd.hexapod.controller import targets_batch
 from daqd.models.config import training_due
 from daqd.models.direct import DirectConfig, DirectModel
 from daqd.models.ensemble import EnsembleConfig, ProbabilisticEnsemble, config_state
+from daqd.models.frames import action_windows, coarsen
 from daqd.models.imagination import aggregate, disagreement, imagine
 from daqd.models.replay import ReplayBuffer
 from daqd.models.training import (
@@ -34,7 +36,7 @@ from daqd.models.training import (
 )
 from daqd.rng import generator, rng_from_state, rng_state, torch_seed
 from daqd.tasks import get_task
-from daqd.trajectory import STATE_DIM, Trajectory
+from daqd.trajectory import ACTION_DIM, STATE_DIM, Trajectory
 
 
 class _TrainingLog:
@@ -146,7 +148,8 @@ class DynamicsSurrogate(_Scheduled):
             ``mean`` (the members' mean).
         seed: The run's seed (weights from its "torch_init" stream).
         rng: The "surrogate" stream; None draws it from ``seed``.
-        replay_capacity: Transitions the replay buffer keeps.
+        replay_capacity: Control steps of real episodes the replay buffer keeps (transitions
+            of a model on the control step; the same episodes on a coarser one).
         chunk: Genotypes per imagined batch (memory); None: all at once.
 
     Raises:
@@ -179,7 +182,8 @@ class DynamicsSurrogate(_Scheduled):
         # weights and bootstrap draw from their own streams of the run's seed
         self.model = ProbabilisticEnsemble(ensemble_cfg, torch_seed(seed))
         self.optimizer = make_optimizer(self.model, training_cfg)
-        self.buffer = ReplayBuffer(replay_capacity)
+        step = ensemble_cfg.step
+        self.buffer = ReplayBuffer(replay_capacity // step, action_dim=ACTION_DIM * step)
         self.rng = generator(seed, "surrogate") if rng is None else rng
         self.evals_since_train = 0
         self.log = _TrainingLog()
@@ -192,7 +196,7 @@ class DynamicsSurrogate(_Scheduled):
     def observe(self, genotypes, trajectory: Trajectory, descriptors=None, fitness=None) -> None:
         # whole episodes (the same transitions as trajectory.transitions()), so an
         # incremental checkpoint can store each one once (daqd.checkpoint)
-        self.buffer.add_episodes(genotypes, trajectory.states, trajectory.actions)
+        self.buffer.add_episodes(genotypes, *coarsen(trajectory.states, trajectory.actions, self.model.config.step))
         self.evals_since_train += len(genotypes)
 
     @property
@@ -246,16 +250,17 @@ class DynamicsSurrogate(_Scheduled):
         return self.buffer
 
     def episode_actions(self, genotypes, steps: int) -> np.ndarray | None:
-        """The open-loop controller's joint targets, in float32 as the buffer holds
-        them (what imagination commands too); None for genotypes that are no
-        controller parameters."""
+        """The open-loop controller's joint targets, in float32 and in windows of the
+        model's step as the buffer holds them (what imagination commands too); None for
+        genotypes that are no controller parameters."""
         try:
             full = targets_batch(np.asarray(genotypes, np.float64))
         except ValueError:
             return None
-        if full.shape[1] < steps:
+        k = self.model.config.step
+        if full.shape[1] < steps * k:
             return None
-        return full[:, :steps].astype(np.float32)
+        return action_windows(full[:, :steps * k].astype(np.float32), k)
 
     def summary(self) -> dict:
         return {

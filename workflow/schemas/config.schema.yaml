@@ -243,6 +243,31 @@ $defs:
         - state
         - position
         default: state
+      step:
+        description: 'control steps per prediction: the model predicts the change over this many 10 ms
+          steps from the state and the actions of that window, so an episode is T / step compounding predictions
+          (1: the authors''); a divisor of the episode''s 300 steps'
+        type: integer
+        enum:
+        - 1
+        - 2
+        - 3
+        - 4
+        - 5
+        - 6
+        - 10
+        - 12
+        - 15
+        - 20
+        - 25
+        - 30
+        - 50
+        - 60
+        - 75
+        - 100
+        - 150
+        - 300
+        default: 1
   training:
     description: TrainingConfig of daqd.models.config (read by daqd, daqd-inv). How and when DA-QD's dynamics
       ensemble is trained.
@@ -403,6 +428,31 @@ $defs:
           exclusiveMinimum: 0
         - type: 'null'
         default: null
+      model_step:
+        description: 'control steps per model prediction (ensemble.step; 1: the authors'' 10 ms): 5 makes
+          an episode 60 predictions, and the forward descriptor, which reads every 5th state, reads only
+          predicted ones'
+        type: integer
+        enum:
+        - 1
+        - 2
+        - 3
+        - 4
+        - 5
+        - 6
+        - 10
+        - 12
+        - 15
+        - 20
+        - 25
+        - 30
+        - 50
+        - 60
+        - 75
+        - 100
+        - 150
+        - 300
+        default: 5
   navigation_trial:
     description: 'NavigationConfig of daqd.navigation.rte. One RTE navigation trial: maze, action cap,
       damage, world, GP and planner. Without damage and world (the workflow''s navigation.damages / navigation.worlds,

@@ -19,6 +19,7 @@ declare -A ALGO=(
   [daqd-inv]=daqd-inv [inv-model-only]=daqd-inv [inv-cap2000]=daqd-inv [inv-authors-state]=daqd-inv
   [inv-no-spread-limit]=daqd-inv [inv-member0]=daqd-inv
   [daqd-train200]=daqd [inv-train200]=daqd-inv
+  [inv-step1]=daqd-inv [inv-step5]=daqd-inv [inv-step10]=daqd-inv [inv-step5-mean]=daqd-inv
 )
 declare -A SETTINGS=(
   [daqd]='{}'
@@ -36,6 +37,11 @@ declare -A SETTINGS=(
   # a 1,000-evaluation run instead of two), today's defaults otherwise
   [daqd-train200]='{"training":{"train_every_evals":200}}'
   [inv-train200]='{"training":{"train_every_evals":200}}'
+  # session 14: the model's time step (invariant.model_step; 1 is session 13's daqd-inv)
+  [inv-step1]='{"invariant":{"model_step":1}}'
+  [inv-step5]='{"invariant":{"model_step":5}}'
+  [inv-step10]='{"invariant":{"model_step":10}}'
+  [inv-step5-mean]='{"invariant":{"model_step":5,"mean_of_members":true}}'
 )
 # the sections a discovery job receives, as the workflow builds them from config.yaml
 base=$(python - <<'EOF'

@@ -255,9 +255,17 @@ def test_a_coarse_model_predicts_every_kth_state_and_interpolates_between(state)
         feats = feats + d[..., :46]
         pose = pose + np.stack([c * d[..., 46] - sn * d[..., 47], sn * d[..., 46] + c * d[..., 47], d[..., 48]], -1)
         s = heading_states(feats, pose)
-    # in between: on the line, exactly
-    a, b = traj.states[:, :, 10], traj.states[:, :, 15]
-    np.testing.assert_allclose(traj.states[:, :, 12], a + (b - a) * 0.4, rtol=1e-5, atol=1e-6)
+    # in between: on the line (the heading model's: of its features and pose, so that the
+    # orientation in between is one)
+    a, b, mid = (traj.states[:, :, t].astype(np.float64) for t in (10, 15, 12))
+    # the heading model's orientation and velocities pass through its yaw (not linear in the
+    # state); position, height and joints are
+    linear = np.r_[POS, 6:24, 30:48] if state == "heading" else slice(None)
+    np.testing.assert_allclose(mid[..., linear], (a + (b - a) * 0.4)[..., linear], rtol=1e-4, atol=1e-5)
+    if state == "heading":  # and the yaw in between is the interpolated one, unwrapped
+        yaw10, yaw12, yaw15 = np.unwrap([heading_features(traj.states[:, :, t].astype(np.float64))[1]
+                                         for t in (10, 12, 15)], axis=0)
+        np.testing.assert_allclose(yaw12, yaw10 * 0.6 + yaw15 * 0.4, atol=2e-3)
 
 
 def test_a_coarse_surrogate_learns_from_coarse_transitions_and_derives_their_actions():

@@ -13,9 +13,10 @@ per step. Folding changes float32 rounding, so rollouts agree with
 
 A model on a coarser time step (``EnsembleConfig.step`` = k) rolls out T / k predictions,
 each from the window of k actions, and its states are laid back on the control grid by
-linear interpolation (:func:`refine`): exact at every k-th step and at the end (which
-is all the omni task reads; the forward descriptor reads every 5th state, exact for k
-dividing 5), so the tasks score an imagined episode as they score a real one.
+linear interpolation (:func:`refine`; the heading model's features and unwrapped pose, so
+that every state in between is an orientation): exact at every k-th step and at the end
+(which is all the omni task reads; the forward descriptor reads every 5th state, exact for
+k dividing 5), so the tasks score an imagined episode as they score a real one.
 """
 
 from __future__ import annotations
@@ -74,10 +75,13 @@ def _rollout(layers, start: torch.Tensor, actions: torch.Tensor, states: torch.T
         states[:, :, t + 1] = s
 
 
-def _rollout_heading(layers, start: np.ndarray, actions: torch.Tensor, states: torch.Tensor) -> None:
+def _rollout_heading(layers, start: np.ndarray, actions: torch.Tensor, states: torch.Tensor, step: int = 1) -> None:
     """As :func:`_rollout` for a heading-frame model: the features step by their
     predicted change, the world pose by the heading-frame displacement turned by the
-    current (unwrapped) yaw; then the 48-D states are rebuilt from both."""
+    current (unwrapped) yaw; then the 48-D states are rebuilt from both, on the control
+    grid of ``states`` (E, b, n step + 1, 48): features and pose interpolated between the
+    ``step``-apart predictions, so that an orientation in between is one (a rotation
+    vector interpolated across its wrap at pi would not be)."""
     from daqd.models.frames import FEATURES, heading_features, heading_states
 
     E, b = states.shape[:2]
@@ -104,20 +108,19 @@ def _rollout_heading(layers, start: np.ndarray, actions: torch.Tensor, states: t
         pose[:, :, t + 1, 0] = pose[:, :, t, 0] + c * d[..., 0] - sn * d[..., 1]
         pose[:, :, t + 1, 1] = pose[:, :, t, 1] + sn * d[..., 0] + c * d[..., 1]
         pose[:, :, t + 1, 2] = yaw + d[..., 2]
-    states.copy_(torch.from_numpy(heading_states(feats.numpy(), pose).astype(np.float32)))
+    states.copy_(torch.from_numpy(heading_states(refine(feats.numpy(), step), refine(pose, step)).astype(np.float32)))
 
 
-def refine(coarse: torch.Tensor, step: int, out: torch.Tensor) -> None:
-    """Fill ``out`` (..., T+1, S) from states every ``step`` control steps (..., T/step + 1, S),
-    linearly in between."""
+def refine(coarse: np.ndarray, step: int) -> np.ndarray:
+    """Values every ``step`` control steps (..., n + 1, S) -> on the control grid
+    (..., n step + 1, S), linearly in between (exact at every ``step``-th)."""
     if step == 1:
-        out.copy_(coarse)
-        return
+        return coarse
     lead, n = coarse.shape[:-2], coarse.shape[-2] - 1
-    frac = (torch.arange(step, dtype=coarse.dtype) / step)[:, None]
+    frac = (np.arange(step, dtype=coarse.dtype) / step)[:, None]
     a, b = coarse[..., :-1, None, :], coarse[..., 1:, None, :]
-    out[..., :-1, :] = (a + (b - a) * frac).reshape(*lead, n * step, coarse.shape[-1])
-    out[..., -1, :] = coarse[..., -1, :]
+    inner = (a + (b - a) * frac).reshape(*lead, n * step, coarse.shape[-1])
+    return np.concatenate([inner, coarse[..., -1:, :]], axis=-2)
 
 
 def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None = None) -> Trajectory:
@@ -142,14 +145,15 @@ def imagine(model: ProbabilisticEnsemble, params, start_state, chunk: int | None
         k = model.config.step
         acts = torch.from_numpy(action_windows(actions, k))  # (B, T/k, 18 k)
         for lo in range(0, B, chunk):
-            part = acts[lo : lo + chunk]
-            coarse = states[:, lo : lo + chunk] if k == 1 else torch.empty(E, len(part), T // k + 1, STATE_DIM)
+            part, out = acts[lo : lo + chunk], states[:, lo : lo + chunk]
             if model.config.state == "heading":
-                _rollout_heading(layers, np.asarray(start_state, np.float64), part, coarse)
-            else:
+                _rollout_heading(layers, np.asarray(start_state, np.float64), part, out, k)
+            elif k == 1:
+                _rollout(layers, start, part, out)
+            else:  # the rotation vector interpolated as it is (across a wrap, no orientation)
+                coarse = torch.empty(E, len(part), T // k + 1, STATE_DIM)
                 _rollout(layers, start, part, coarse)
-            if k > 1:
-                refine(coarse, k, states[:, lo : lo + chunk])
+                out.copy_(torch.from_numpy(refine(coarse.numpy(), k)))
     return Trajectory(states.numpy(), np.broadcast_to(actions, (E, *actions.shape)))
 
 

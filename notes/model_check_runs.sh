@@ -20,7 +20,7 @@ declare -A ALGO=(
   [inv-no-spread-limit]=daqd-inv [inv-member0]=daqd-inv
   [daqd-train200]=daqd [inv-train200]=daqd-inv
   [inv-step1]=daqd-inv [inv-step5]=daqd-inv [inv-step10]=daqd-inv [inv-step5-mean]=daqd-inv
-  [inv-step5-train100]=daqd-inv
+  [inv-step5-train100]=daqd-inv [inv-step5-train100-mean]=daqd-inv
 )
 declare -A SETTINGS=(
   [daqd]='{}'
@@ -45,6 +45,7 @@ declare -A SETTINGS=(
   [inv-step5-mean]='{"invariant":{"model_step":5,"mean_of_members":true}}'
   # and a training call every 100 real evaluations (about every iteration) instead of 500
   [inv-step5-train100]='{"invariant":{"model_step":5},"training":{"train_every_evals":100}}'
+  [inv-step5-train100-mean]='{"invariant":{"model_step":5,"mean_of_members":true},"training":{"train_every_evals":100}}'
 )
 # the sections a discovery job receives, as the workflow builds them from config.yaml
 base=$(python - <<'EOF'

@@ -60,6 +60,7 @@ invariant:
   heading_state: true          # model state in the heading frame, without x, y, yaw
   holdout_by_episode: true     # early-stopping holdout of whole episodes
   max_steps: 100000            # gradient-step cap per call: early stopping ends each call
+  train_every_evals: 100       # a training call once 100 new real evaluations (DA-QD: 500)
   mean_of_members: false       # true: imagined skills scored on the members' mean
   position_disagreement: true  # uncertainty = spread of the members' final positions (m)
   max_spread: null             # e.g. 2.0: no imagined addition that spreads more than 2 l

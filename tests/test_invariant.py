@@ -134,7 +134,7 @@ def test_the_invariant_algorithm_resolves_its_sections_and_refuses_bad_combinati
     typed = typed_sections("daqd-inv", OMNI, {})
     assert typed["ensemble"].state == "heading" and typed["ensemble"].disagreement == "position"
     assert typed["training"].holdout_split == "episode" and typed["training"].max_steps == 100_000
-    assert typed["ensemble"].step == 5
+    assert typed["ensemble"].step == 5 and typed["training"].train_every_evals == 100
     # the members' mean and the spread limit are switches, off by default (they cost the ratio)
     assert typed["discovery"].aggregate == "member0" and typed["discovery"].max_spread is None
     on = typed_sections("daqd-inv", OMNI, {"invariant": {"mean_of_members": True, "max_spread": 2.0}})
@@ -147,7 +147,7 @@ def test_the_invariant_algorithm_resolves_its_sections_and_refuses_bad_combinati
     # the authors' DA-QD is unchanged
     daqd = typed_sections("daqd", OMNI, {})
     assert daqd["ensemble"].state == "authors" and daqd["discovery"].aggregate == "member0"
-    assert daqd["ensemble"].step == 1
+    assert daqd["ensemble"].step == 1 and daqd["training"].train_every_evals == 500
     with pytest.raises(ConfigError, match="invariant.model_step must be a divisor of 300, got 7"):
         typed_sections("daqd-inv", OMNI, {"invariant": {"model_step": 7}})
     with pytest.raises(ConfigError, match="disagreement: position"):

@@ -178,6 +178,9 @@ class InvariantConfig:
                                                   "for Table I's few-shot choice (ensemble.disagreement: position)")
     max_spread: float | None = param(None, gt=0, doc="imagination adds no skill whose members' final positions "
                                                      "spread more than this many l; null = no limit")
+    train_every_evals: int = param(100, ge=0, doc="train once more than this many real evaluations were made "
+                                                  "since the last training (training.train_every_evals is "
+                                                  "DA-QD's 500): a 5-step model trains in seconds")
     model_step: int = param(5, divides=T, doc="control steps per model prediction (ensemble.step; 1: the "
                                                "authors' 10 ms): 5 makes an episode 60 predictions, and "
                                                "the forward descriptor, which reads every 5th state, reads "
@@ -196,7 +199,7 @@ class InvariantConfig:
             step=self.model_step)
         training = dataclasses.replace(
             training, holdout_split="episode" if self.holdout_by_episode else training.holdout_split,
-            max_steps=self.max_steps)
+            max_steps=self.max_steps, train_every_evals=self.train_every_evals)
         discovery = dataclasses.replace(
             discovery, aggregate="mean" if self.mean_of_members else discovery.aggregate,
             max_spread=self.max_spread)

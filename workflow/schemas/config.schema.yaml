@@ -428,6 +428,12 @@ $defs:
           exclusiveMinimum: 0
         - type: 'null'
         default: null
+      train_every_evals:
+        description: 'train once more than this many real evaluations were made since the last training
+          (training.train_every_evals is DA-QD''s 500): a 5-step model trains in seconds'
+        type: integer
+        minimum: 0
+        default: 100
       model_step:
         description: 'control steps per model prediction (ensemble.step; 1: the authors'' 10 ms): 5 makes
           an episode 60 predictions, and the forward descriptor, which reads every 5th state, reads only

@@ -135,10 +135,10 @@ def test_the_invariant_algorithm_resolves_its_sections_and_refuses_bad_combinati
     assert typed["ensemble"].state == "heading" and typed["ensemble"].disagreement == "position"
     assert typed["training"].holdout_split == "episode" and typed["training"].max_steps == 100_000
     assert typed["ensemble"].step == 5 and typed["training"].train_every_evals == 100
-    # the members' mean and the spread limit are switches, off by default (they cost the ratio)
-    assert typed["discovery"].aggregate == "member0" and typed["discovery"].max_spread is None
-    on = typed_sections("daqd-inv", OMNI, {"invariant": {"mean_of_members": True, "max_spread": 2.0}})
-    assert on["discovery"].aggregate == "mean" and on["discovery"].max_spread == 2.0
+    # the members' mean is on by default, the spread limit off; both are switches
+    assert typed["discovery"].aggregate == "mean" and typed["discovery"].max_spread is None
+    on = typed_sections("daqd-inv", OMNI, {"invariant": {"mean_of_members": False, "max_spread": 2.0}})
+    assert on["discovery"].aggregate == "member0" and on["discovery"].max_spread == 2.0
     # each element is a switch: off, the shared section's value stays
     off = typed_sections("daqd-inv", OMNI, {"invariant": {"heading_state": False, "max_spread": None},
                                             "training": {"max_steps": 7}})

@@ -170,9 +170,10 @@ class InvariantConfig:
                                                "(training.holdout_split: episode)")
     max_steps: int = param(100_000, ge=1, doc="gradient-step cap per training call, so that early stopping "
                                               "ends every call (the authors' cap; training.max_steps is DA-QD's)")
-    # false and null by default: at B = 1,000 the two cost the ratio about 0.5 (median 0.76
-    # against 1.28 over seeds 0-2; notes/learner.md, session 11)
-    mean_of_members: bool = param(False, doc="imagined skills scored on the members' mean trajectory "
+    # with the 5-step model trained every 100 evaluations, the members' mean lifts the ratio at
+    # B = 1,000 from 1.39 to 2.02 (medians over seeds 0-2; notes/learner.md, session 14); the
+    # spread limit stays off (with the 1-step model it cost the ratio, session 11)
+    mean_of_members: bool = param(True, doc="imagined skills scored on the members' mean trajectory "
                                              "(discovery.aggregate: mean)")
     position_disagreement: bool = param(True, doc="uncertainty = spread of the members' final positions, also "
                                                   "for Table I's few-shot choice (ensemble.disagreement: position)")

@@ -414,7 +414,7 @@ $defs:
       mean_of_members:
         description: 'imagined skills scored on the members'' mean trajectory (discovery.aggregate: mean)'
         type: boolean
-        default: false
+        default: true
       position_disagreement:
         description: 'uncertainty = spread of the members'' final positions, also for Table I''s few-shot
           choice (ensemble.disagreement: position)'

@@ -60,10 +60,13 @@ invariant:
   heading_state: true          # model state in the heading frame, without x, y, yaw
   holdout_by_episode: true     # early-stopping holdout of whole episodes
   max_steps: 100000            # gradient-step cap per call: early stopping ends each call
-  mean_of_members: false       # true: imagined skills scored on the members' mean
+  train_every_evals: 100       # a training call once 100 new real evaluations (DA-QD: 500)
+  mean_of_members: true        # imagined skills scored on the members' mean (false: member 0)
   position_disagreement: true  # uncertainty = spread of the members' final positions (m)
   max_spread: null             # e.g. 2.0: no imagined addition that spreads more than 2 l
-  # (mean_of_members and max_spread off: at B = 1,000 they cost the ratio ~0.5; notes/learner.md)
+  model_step: 5                # control steps per model prediction: 60 per episode, not 300
+  # (B = 1,000, seeds 0-2: model_step 5 and train_every_evals 100 with the members' mean reach
+  # a median ratio of 2.02, 1.39 without the mean, 1.28 as session 13's model; notes/learner.md)
 
 # M-QD direct model (genotype -> descriptor, fitness).
 direct:

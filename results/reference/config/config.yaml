@@ -8,10 +8,10 @@
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
 # Budgets are the paper's scaled down for a 2-core machine. With both DA-QDs,
-# `snakemake -c2 results/table1.csv` is about two hours of job time (the invariant model's
-# three discoveries about one of them), the authors' DA-QD alone about one; the measured job
-# times are in results/reference/job_times.csv and docs/results.md ("Where the time goes";
-# `daqd bench` measures this machine's rates).
+# `snakemake -c2 results/table1.csv` is about 80 min of job time (the upper baseline and the
+# authors' DA-QD about 25 min each), the whole pipeline about 4 h; the measured job times are
+# in results/reference/job_times.csv and docs/results.md ("Where the time goes"; `daqd bench`
+# measures this machine's rates).
 
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from unittest import mock
 
 import numpy as np
 
@@ -46,37 +45,20 @@ def simulate(run_path: str, cache: str, n_train: int, n_test: int, workers: int)
              l=float(run.config["archive"]["l"]), run=str(run_path))
 
 
-def coarse(states: np.ndarray, actions: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Episodes (B, T+1, 48), (B, T, 18) -> every k-th state (B, T/k+1, 48) and the windows
-    of k actions between them (B, T/k, 18 k)."""
-    b, t, a = actions.shape
-    if t % k:
-        raise SystemExit(f"--k {k} does not divide the episode's {t} steps")
-    return states[:, ::k], actions.reshape(b, t // k, k * a)
-
-
-def make_model(k: int, seed: int):
-    from daqd.models.config import EnsembleConfig
-    from daqd.models.ensemble import ProbabilisticEnsemble
-    from daqd.models.frames import FEATURES, POSE_DELTA, Representation
-
-    rep = Representation("heading", FEATURES + 18 * k, FEATURES + POSE_DELTA)
-    with mock.patch("daqd.models.ensemble.representation", lambda name: rep):
-        return ProbabilisticEnsemble(EnsembleConfig(state="heading", disagreement="position"), seed=seed)
-
-
 def fit(cache: str, k: int, sizes: list[int], seed: int, max_steps: int) -> list[dict]:
-    import torch
-
-    from daqd.models.config import TrainingConfig
-    from daqd.models.imagination import _rollout_heading, folded_layers
+    from daqd.models.config import EnsembleConfig, TrainingConfig
+    from daqd.models.ensemble import ProbabilisticEnsemble
+    from daqd.models.frames import coarsen
+    from daqd.models.imagination import imagine
     from daqd.models.replay import ReplayBuffer
     from daqd.models.training import make_optimizer, train
     from daqd.tasks import get_task
 
     data = np.load(cache)
     n_test, l = int(data["n_test"]), float(data["l"])
-    states, actions = coarse(data["states"], data["actions"], k)
+    model_cfg = EnsembleConfig(state="heading", disagreement="position", step=k)  # checks that k divides 300
+    states, actions = coarsen(data["states"], data["actions"], k)
+    genotypes = data["genotypes"][:n_test]
     task = get_task("omni")
     real_desc = task.descriptor(states[:n_test])
     start = data["states"][0, 0].astype(np.float64)  # every episode starts from the same settled state
@@ -85,16 +67,13 @@ def fit(cache: str, k: int, sizes: list[int], seed: int, max_steps: int) -> list
     for n in sizes:
         if n_test + n > len(states):
             raise SystemExit(f"the cache holds {len(states) - n_test} training episodes, asked for {n}")
-        model = make_model(k, seed)
+        model = ProbabilisticEnsemble(model_cfg, seed=seed)
         buffer = ReplayBuffer(capacity=n * states.shape[1], action_dim=actions.shape[-1])
         buffer.add_episodes(None, states[n_test:n_test + n], actions[n_test:n_test + n])
         t0 = time.perf_counter()
         info = train(model, make_optimizer(model, cfg), buffer, cfg, np.random.default_rng(seed))
         seconds = time.perf_counter() - t0
-        with torch.inference_mode():
-            out = torch.empty(model.members, n_test, states.shape[1], states.shape[2])
-            _rollout_heading(folded_layers(model), start, torch.from_numpy(actions[:n_test]), out)
-        imagined = out.numpy()
+        imagined = imagine(model, genotypes, start).states  # (E, B, T+1, 48), the end exact
         row = {"k": k, "n_train": n, "steps": info["steps"], "epochs": info["epochs"],
                "train_seconds": round(seconds, 1), "holdout_loss": round(info["holdout_loss"], 3)}
         for mode, s in (("member0", imagined[0]), ("mean", imagined.mean(axis=0))):

@@ -120,12 +120,11 @@ def action_windows(actions: np.ndarray, step: int) -> np.ndarray:
 @dataclass(frozen=True)
 class Representation:
     """Model inputs and targets from real transitions; ``in_dim`` counts the actions too
-    (``step`` of them per prediction)."""
+    (all of a prediction's window: :func:`representation`)."""
 
     name: str
     in_dim: int
     out_dim: int
-    step: int = 1
 
     def inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         if self.name == "authors":
@@ -158,4 +157,4 @@ def representation(name: str, step: int = 1) -> Representation:
         base = REPRESENTATIONS[name]
     except KeyError:
         raise ValueError(f"unknown model state {name!r}; choose one of {sorted(REPRESENTATIONS)}") from None
-    return Representation(name, base.in_dim + (step - 1) * ACTION_DIM, base.out_dim, step)
+    return Representation(name, base.in_dim + (step - 1) * ACTION_DIM, base.out_dim)

@@ -194,8 +194,9 @@ class DynamicsSurrogate(_Scheduled):
         return descriptors, fitness, disagreement(trajectory, self.model.config.disagreement)
 
     def observe(self, genotypes, trajectory: Trajectory, descriptors=None, fitness=None) -> None:
-        # whole episodes (the same transitions as trajectory.transitions()), so an
-        # incremental checkpoint can store each one once (daqd.checkpoint)
+        # whole episodes on the model's step (at step 1 the transitions of
+        # trajectory.transitions()), so an incremental checkpoint can store each one once
+        # (daqd.checkpoint)
         self.buffer.add_episodes(genotypes, *coarsen(trajectory.states, trajectory.actions, self.model.config.step))
         self.evals_since_train += len(genotypes)
 

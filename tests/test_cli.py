@@ -22,9 +22,11 @@ TINY_DAQD = json.dumps({"ensemble": {"hidden": [16, 16]}, "training": {"max_step
 
 
 def _discover(out, *extra, algo="qd"):
+    """200 evaluations: the initial batch of 100, then 100 of a batch of 200 (the snapshot at
+    150 falls inside it)."""
     config = ["--config-json", TINY_DAQD] if algo == "daqd" else []
-    return DAQD + ["discover", "--algo", algo, "--budget", "300", "--seed", "1", "--workers", "2",
-                   "--out", str(out), "--snapshots", "200", "--no-progress", *config, *extra]
+    return DAQD + ["discover", "--algo", algo, "--budget", "200", "--seed", "1", "--workers", "2",
+                   "--out", str(out), "--snapshots", "150", "--no-progress", *config, *extra]
 
 
 @pytest.mark.slow
@@ -58,7 +60,7 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
         import numpy as np
 
         plain = tmp_path / "plain.h5"
-        subprocess.run([a for a in _discover(plain, algo=algo) if a not in ("--snapshots", "200")], check=True,
+        subprocess.run([a for a in _discover(plain, algo=algo) if a not in ("--snapshots", "150")], check=True,
                        capture_output=True)
 
         def datasets(path):
@@ -71,13 +73,13 @@ def test_killed_run_resumes_to_the_identical_file(tmp_path, algo):
         assert sorted(a) == sorted(k for k in b if not k.startswith("snapshots/")) and "curve/qd_score" in a
         for key, value in a.items():
             np.testing.assert_array_equal(value, b[key], err_msg=key)
-        assert 200 not in a["metrics/n_evals"]  # 200 fell inside a batch
+        assert 150 not in a["metrics/n_evals"]  # 150 fell inside a batch
 
     info = json.loads(subprocess.run(DAQD + ["inspect", str(out), "--json"], check=True,
                                      capture_output=True, text=True).stdout)
-    assert info["format"] == "daqd.run" and info["n_evals"] == 300
-    assert list(info["snapshots"]) == ["eval_200"]
-    assert info["archive"]["size"] > 0 and info["config"]["budget"] == 300
+    assert info["format"] == "daqd.run" and info["n_evals"] == 200
+    assert list(info["snapshots"]) == ["eval_150"]
+    assert info["archive"]["size"] > 0 and info["config"]["budget"] == 200
     if algo == "daqd":
         # a prediction summary per training call whose model chose skills
         calls = info["predictions"]

@@ -39,8 +39,11 @@ PAPER_PROFILE = "workflow/profiles/slurm"
 COMPUTE_RULES = {"discover", "discover_model", "discover_forward", "transfer", "navigate"}
 TARGET = "results/table1.csv"
 # the compute jobs behind Table I: each DA-QD's discovery and transfer, each one's QD
-# (Equivalent) and one QD (Upp. Baseline)
-TABLE1_JOBS = {"discover_model": 2, "transfer": 2, "discover_forward": 3}
+# (Equivalent) and one QD (Upp. Baseline); the invariant DA-QD's discovery is the local
+# smoke run's, copied in and marked done (SEEDED): the same rule as the authors' DA-QD's,
+# which runs through Slurm, and a minute of CPU less in every test session
+SEEDED = ("results/discovery/omni/daqd-inv/seed0/run.h5", "results/discovery/omni/daqd-inv/seed0/model.h5")
+TABLE1_JOBS = {"discover_model": 1, "transfer": 2, "discover_forward": 3}
 # the job cancelled mid-run: the forward QD upper baseline (only Table I depends on it, so
 # the rerun is short)
 CANCELLED = ("discover_forward", "results/discovery/forward/qd_upper/seed0/run.h5",
@@ -164,9 +167,14 @@ def cluster():
 def slurm_run(cluster, smoke):
     """Table I of the smoke preset through Slurm with the small profile, in a fresh copy
     of the workflow (not under pytest's basetemp: another pytest session on the machine
-    may delete that meanwhile). Returns (workdir, Snakemake's output)."""
+    may delete that meanwhile) holding the SEEDED files of the local run. Returns
+    (workdir, Snakemake's output)."""
     base = Path(tempfile.mkdtemp(prefix="daqd-slurm-run-"))
     wf = copy_workflow(base / "wf")
+    for name in SEEDED:
+        (wf / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(smoke / name, wf / name)
+    snakemake(wf, "--touch", *SEEDED, "--configfile", SMOKE)
     t0 = time.monotonic()
     proc = snakemake(wf, TARGET, "--configfile", SMOKE, "--workflow-profile", SMALL, extra_env=cluster,
                      check=False, timeout=TIMEOUT)

@@ -6,6 +6,7 @@ dimensions, so real and imagined trajectories share every line of this code.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -28,10 +29,25 @@ def omni_descriptor(states) -> np.ndarray:
     return (xy + OMNI_HALF_RANGE) / (2 * OMNI_HALF_RANGE)
 
 
+_atan2 = np.frompyfunc(math.atan2, 2, 1)
+
+
+def arctan2(y, x):
+    """np.arctan2, with the C library's atan2 for float64 (the simulator's states): numpy's
+    AVX-512 arctan2 differs from it in the last bit, and a fitness a bit apart can keep
+    another skill (docs/decisions.md, "One result on every CPU"). One atan2 per episode, so
+    the Python loop costs nothing. Imagined states are float32, made by torch, whose kernels
+    differ between CPUs anyway: numpy's float32 arctan2 as before."""
+    y, x = np.asarray(y), np.asarray(x)
+    if np.result_type(y, x) == np.float64:
+        return np.asarray(_atan2(y, x), dtype=np.float64)
+    return np.arctan2(y, x)
+
+
 def desired_yaw(x, y):
     """Heading at the end of the circular arc from the origin, tangent to the
     x-axis, through (x, y): the authors' construction reduces to 2*atan2(y, x)."""
-    return wrap(2 * np.arctan2(y, x))
+    return wrap(2 * arctan2(y, x))
 
 
 def omni_fitness(states) -> np.ndarray:

@@ -250,3 +250,39 @@ def test_worker_code_does_not_import_torch():
     code = "import sys, daqd.hexapod.evaluator, daqd.benchmarks.sim; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+#: run in a subprocess: the controller's targets, two episodes and their omni fitness, saved
+_EPISODES = """
+import sys
+import numpy as np
+from daqd import tasks
+from daqd.hexapod import controller
+from daqd.hexapod.sim import HexapodSim
+params = np.random.default_rng(3).uniform(size=(2, 36))
+with HexapodSim() as sim:
+    states = np.stack([sim.episode(g)[0] for g in params])
+np.savez(sys.argv[1], kernel=controller.KERNEL, targets=controller.targets_batch(params), states=states,
+         fitness=tasks.omni_fitness(states), forward=tasks.forward_descriptor(states))
+"""
+
+
+@pytest.mark.slow
+def test_episodes_do_not_depend_on_numpys_cpu_specific_paths(tmp_path):
+    """numpy takes its own AVX-512 exp and arctan2 where the CPU has them; they differ from
+    the C library's in the last bit, and the simulator turns a bit into another walk (the
+    reference's QD runs, made on a CPU without AVX-512, came out otherwise on one with it).
+    With every numpy path above its baseline switched off, the same episodes, bit for bit."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    above = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    if not above:
+        pytest.skip("numpy takes no CPU-specific path on this CPU: nothing to switch off")
+    found = {}
+    for name, extra in (("native", {}), ("baseline", {"NPY_DISABLE_CPU_FEATURES": " ".join(above)})):
+        out = tmp_path / f"{name}.npz"
+        subprocess.run([sys.executable, "-c", _EPISODES, str(out)], check=True, env={**os.environ, **extra})
+        with np.load(out, allow_pickle=False) as f:
+            found[name] = {k: f[k] for k in f.files}
+    for key, value in found["native"].items():
+        np.testing.assert_array_equal(value, found["baseline"][key], err_msg=f"{key} (switched off: {above})")

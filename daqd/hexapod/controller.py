@@ -8,6 +8,8 @@ sampled at 100 Hz.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from daqd.trajectory import ACTION_DIM, T
@@ -23,8 +25,11 @@ LEG_RANGE = np.pi / 4
 
 
 def _kernel() -> np.ndarray:
-    d = np.arange(-KERNEL_HALF, KERNEL_HALF + 1)
-    k = np.exp(-(d**2) / (2 * SIGMA**2))
+    # math.exp (the C library's), not np.exp: on a CPU with AVX-512 numpy takes its own exp,
+    # which differs in the last bit of two of these taps, and the simulator turns that bit into
+    # other walks. The C library's values are what numpy gives everywhere else, so every
+    # machine runs the same controller (docs/decisions.md, "One result on every CPU").
+    k = np.array([math.exp(-(d * d) / (2 * SIGMA**2)) for d in range(-KERNEL_HALF, KERNEL_HALF + 1)])
     return k / k.sum()
 
 

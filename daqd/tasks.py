@@ -35,9 +35,9 @@ _atan2 = np.frompyfunc(math.atan2, 2, 1)
 def arctan2(y, x):
     """np.arctan2, with the C library's atan2 for float64 (the simulator's states): numpy's
     AVX-512 arctan2 differs from it in the last bit, and a fitness a bit apart can keep
-    another skill (docs/decisions.md, "One result on every CPU"). One atan2 per episode, so
-    the Python loop costs nothing. Imagined states are float32, made by torch, whose kernels
-    differ between CPUs anyway: numpy's float32 arctan2 as before."""
+    another skill (docs/decisions.md §2.7). One atan2 per episode, so the Python loop costs
+    nothing. Imagined states are float32, made by torch, whose kernels may differ between
+    CPUs: numpy's float32 arctan2 as before, so that no imagined fitness changes."""
     y, x = np.asarray(y), np.asarray(x)
     if np.result_type(y, x) == np.float64:
         return np.asarray(_atan2(y, x), dtype=np.float64)

@@ -28,7 +28,7 @@ def _kernel() -> np.ndarray:
     # math.exp (the C library's), not np.exp: on a CPU with AVX-512 numpy takes its own exp,
     # which differs in the last bit of two of these taps, and the simulator turns that bit into
     # other walks. The C library's values are what numpy gives everywhere else, so every
-    # machine runs the same controller (docs/decisions.md, "One result on every CPU").
+    # machine runs the same controller (docs/decisions.md §2.7).
     k = np.array([math.exp(-(d * d) / (2 * SIGMA**2)) for d in range(-KERNEL_HALF, KERNEL_HALF + 1)])
     return k / k.sum()
 

@@ -273,7 +273,10 @@ def test_episodes_do_not_depend_on_numpys_cpu_specific_paths(tmp_path):
     the C library's in the last bit, and the simulator turns a bit into another walk (the
     reference's QD runs, made on a CPU without AVX-512, came out otherwise on one with it).
     With every numpy path above its baseline switched off, the same episodes, bit for bit."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy 1.x (pyproject allows >= 1.24)
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
     above = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
     if not above:

@@ -140,15 +140,18 @@ def param(default, *, ge=None, gt=None, le=None, lt=None, divides=None, item_ge=
 def _range_text(b: dict) -> str:
     lo = ("[", b["ge"]) if "ge" in b else ("(", b["gt"]) if "gt" in b else None
     hi = (b["le"], "]") if "le" in b else (b["lt"], ")") if "lt" in b else None
-    if "divides" in b:
-        return f"a divisor of {b['divides']}"
     if lo and hi:
-        return f"in {lo[0]}{lo[1]}, {hi[0]}{hi[1]}"
-    if lo:
-        return f"{'>=' if lo[0] == '[' else '>'} {lo[1]}"
-    if hi:
-        return f"{'<=' if hi[1] == ']' else '<'} {hi[0]}"
-    return ""
+        text = f"in {lo[0]}{lo[1]}, {hi[0]}{hi[1]}"
+    elif lo:
+        text = f"{'>=' if lo[0] == '[' else '>'} {lo[1]}"
+    elif hi:
+        text = f"{'<=' if hi[1] == ']' else '<'} {hi[0]}"
+    else:
+        text = ""
+    # every rule the value breaks must be named, or the message sends the user round twice
+    if "divides" in b:
+        text = f"{text} and a divisor of {b['divides']}" if text else f"a divisor of {b['divides']}"
+    return text
 
 
 def divisors(n: int) -> list[int]:

@@ -290,3 +290,18 @@ def test_paper_preset_states_package_defaults():
     # the allow-list only names keys of the package
     for key in PAPER_DIFFERENCES:
         assert key[-1] in {f.name for f in dataclasses.fields(CONFIG_SECTIONS[key[0]])}
+
+
+def test_a_range_error_names_every_rule_of_the_field():
+    """A field bounded below and asked to divide a number: a value breaking either rule
+    gets one message that names both, so the user's next try can satisfy them."""
+    from daqd.config import check_bounds, param
+
+    @dataclasses.dataclass
+    class Steps:
+        step: int = param(5, ge=2, divides=300)
+
+    for bad in (1, 7):
+        with pytest.raises(ConfigError, match=r"^steps\.step must be >= 2 and a divisor of 300, got " + str(bad)):
+            check_bounds(Steps(step=bad), "steps")
+    check_bounds(Steps(step=10), "steps")

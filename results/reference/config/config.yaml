@@ -8,10 +8,10 @@
 # Every key is checked by workflow/schemas/config.schema.yaml; a typo stops the run.
 
 # Budgets are the paper's scaled down for a 2-core machine. With both DA-QDs,
-# `snakemake -c2 results/table1.csv` is about 80 min of job time (the upper baseline and the
-# authors' DA-QD about 25 min each), the whole pipeline about 4 h; the measured job times are
-# in results/reference/job_times.csv and docs/results.md ("Where the time goes"; `daqd bench`
-# measures this machine's rates).
+# `snakemake -c2 results/table1.csv` took 41 min on 2 free cores (the two DA-QDs' discoveries
+# 29 min of it, the upper baseline 6), the whole pipeline about 4 h; the measured job times
+# are in results/reference/job_times.csv and docs/results.md ("Where the time goes"; `daqd
+# bench` measures this machine's rates).
 
 # Replications. Every experiment runs once per seed; tables report medians over seeds.
 seeds: [0, 1, 2]
@@ -94,11 +94,13 @@ model_check:
   snapshots: [250, 500, 750]
 
 # Table I (paper V-C): each DA-QD omni model of Fig. 3 reused on the forward task.
+# Imagined rollouts = 2 x the model's B, the paper's proportion (10^5 for B = 5*10^4); with
+# 5,000 the measured rates give about 55 min for `snakemake -c2 results/table1.csv` (notes/measurements.md).
 continual:
-  imagined: 5000       # imagined rollouts of QD in imagination
+  imagined: 2000       # imagined rollouts of QD in imagination
   few_shot: 20         # lowest-disagreement skills evaluated for "20-shot"
   qd_equivalent: imagined   # budget of QD (Equivalent): `imagined` = the imagined repertoire size, or an integer
-  qd_upper: 5000       # budget of QD (Upp. Baseline) = the imagined rollouts, as in the paper
+  qd_upper: 2000       # budget of QD (Upp. Baseline) = the imagined rollouts, as in the paper
 
 # Fig. 5 (paper V-D): RTE navigation with three repertoires per seed.
 navigation:

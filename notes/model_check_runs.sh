@@ -82,7 +82,7 @@ for setting in "$@"; do
       --workers "$WORKERS" --threads "$WORKERS" --out "$d/check.csv" > "$d/check.log" 2>&1
     # Table I's transfer of the final model, with the pipeline's continual settings
     if [ -n "${TRANSFER:-}" ] && [ ! -e "$d/transfer.h5" ]; then
-      daqd transfer --model "$d/model.h5" --imagined 5000 --seed "$seed" --workers "$WORKERS" --threads "$WORKERS" \
+      daqd transfer --model "$d/model.h5" --imagined "$(python -c 'import yaml; print(yaml.safe_load(open("config.yaml"))["continual"]["imagined"])')" --seed "$seed" --workers "$WORKERS" --threads "$WORKERS" \
         --out "$d/transfer.h5" --no-progress \
         --config-json "$(python -c 'import json,yaml; c=yaml.safe_load(open("config.yaml")); print(json.dumps({"few_shot": c["continual"]["few_shot"], "sim": c["sim"], "archive": c["tasks"]["forward"]["archive"]}))')" \
         > "$d/transfer.log" 2>&1

@@ -109,3 +109,23 @@ def test_tasks_vectorise_over_leading_dims():
 def test_unknown_task_is_named():
     with pytest.raises(ValueError, match="unknown task 'sideways'"):
         tasks.get_task("sideways")
+
+
+def test_arctan2_takes_the_c_library_for_float64_and_integers_and_numpy_for_float32():
+    """The simulator's float64 states and integer inputs go through math.atan2, bit for bit
+    on every CPU; imagined float32 states keep numpy's float32 arctan2 and dtype."""
+    import math
+
+    rng = np.random.default_rng(3)
+    y, x = rng.normal(size=(2, 50))
+    got = tasks.arctan2(y, x)
+    assert got.dtype == np.float64 and got.shape == (50,)
+    assert [float(v) for v in got] == [math.atan2(a, b) for a, b in zip(y, x)]
+    # pairs whose numpy AVX-512 arctan2 is a bit off the C library's (an AMD EPYC, numpy 2.4)
+    iy, ix = np.array([-650, 825, -194, -990, -233, -79, 0, 3]), np.array([-799, -971, -133, 298, 71, -347, -1, 0])
+    ints = tasks.arctan2(iy, ix)
+    assert ints.dtype == np.float64
+    assert list(ints) == [math.atan2(a, b) for a, b in zip(iy.tolist(), ix.tolist())]
+    single = tasks.arctan2(y.astype(np.float32), x.astype(np.float32))
+    assert single.dtype == np.float32
+    np.testing.assert_array_equal(single, np.arctan2(y.astype(np.float32), x.astype(np.float32)))

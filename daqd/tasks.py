@@ -39,9 +39,9 @@ def arctan2(y, x):
     nothing. Imagined states are float32, made by torch, whose kernels may differ between
     CPUs: numpy's float32 arctan2 as before, so that no imagined fitness changes."""
     y, x = np.asarray(y), np.asarray(x)
-    kind = np.result_type(y, x)
+    dtype = np.result_type(y, x)
     # integers too: numpy would compute them in float64 on its own path
-    if kind == np.float64 or kind.kind in "iub":
+    if dtype == np.float64 or dtype.kind in "iub":
         return np.asarray(_atan2(y, x), dtype=np.float64)
     return np.arctan2(y, x)
 

@@ -64,6 +64,15 @@ print(json.dumps({k: c[k] for k in ("discovery", "ensemble", "training", "invari
                  | {"archive": c["tasks"]["omni"]["archive"], "sim": c["sim"]}))
 EOF
 )
+# Table I's transfer settings (TRANSFER=1), as the workflow passes them: "IMAGINED JSON"
+transfer=$(python - <<'EOF'
+import json, yaml
+c = yaml.safe_load(open("config.yaml"))
+print(c["continual"]["imagined"], json.dumps({"few_shot": c["continual"]["few_shot"], "sim": c["sim"],
+                                              "archive": c["tasks"]["forward"]["archive"]}))
+EOF
+)
+imagined=${transfer%% *} transfer_json=${transfer#* }
 merge() { python -c 'import json,sys; a=json.loads(sys.argv[1]); [a.setdefault(k, {}).update(v) for k, v in json.loads(sys.argv[2]).items()]; print(json.dumps(a))' "$1" "$2"; }
 mkdir -p "$OUT"
 for setting in "$@"; do
@@ -82,9 +91,8 @@ for setting in "$@"; do
       --workers "$WORKERS" --threads "$WORKERS" --out "$d/check.csv" > "$d/check.log" 2>&1
     # Table I's transfer of the final model, with the pipeline's continual settings
     if [ -n "${TRANSFER:-}" ] && [ ! -e "$d/transfer.h5" ]; then
-      daqd transfer --model "$d/model.h5" --imagined "$(python -c 'import yaml; print(yaml.safe_load(open("config.yaml"))["continual"]["imagined"])')" --seed "$seed" --workers "$WORKERS" --threads "$WORKERS" \
-        --out "$d/transfer.h5" --no-progress \
-        --config-json "$(python -c 'import json,yaml; c=yaml.safe_load(open("config.yaml")); print(json.dumps({"few_shot": c["continual"]["few_shot"], "sim": c["sim"], "archive": c["tasks"]["forward"]["archive"]}))')" \
+      daqd transfer --model "$d/model.h5" --imagined "$imagined" --seed "$seed" --workers "$WORKERS" \
+        --threads "$WORKERS" --out "$d/transfer.h5" --no-progress --config-json "$transfer_json" \
         > "$d/transfer.log" 2>&1
     fi
   done

@@ -1,5 +1,7 @@
 """The open-loop controller's signals and the tasks' formulas on synthetic trajectories."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -114,8 +116,6 @@ def test_unknown_task_is_named():
 def test_arctan2_takes_the_c_library_for_float64_and_integers_and_numpy_for_float32():
     """The simulator's float64 states and integer inputs go through math.atan2, bit for bit
     on every CPU; imagined float32 states keep numpy's float32 arctan2 and dtype."""
-    import math
-
     rng = np.random.default_rng(3)
     y, x = rng.normal(size=(2, 50))
     got = tasks.arctan2(y, x)

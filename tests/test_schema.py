@@ -20,7 +20,7 @@ import yaml
 from jsonschema import Draft202012Validator
 
 from daqd.algorithms import ALGORITHMS, CONFIG_SECTIONS
-from daqd.config import ConfigError, from_dict
+from daqd.config import ConfigError, check_bounds, from_dict, param
 from daqd.hexapod.sim import SimConfig
 from daqd.models.config import EnsembleConfig
 from daqd.navigation.gp import GPConfig
@@ -295,8 +295,6 @@ def test_paper_preset_states_package_defaults():
 def test_a_range_error_names_every_rule_of_the_field():
     """A field bounded below and asked to divide a number: a value breaking either rule
     gets one message that names both, so the user's next try can satisfy them."""
-    from daqd.config import check_bounds, param
-
     @dataclasses.dataclass
     class Steps:
         step: int = param(5, ge=2, divides=300)
